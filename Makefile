@@ -16,7 +16,7 @@ export OMP_NUM_THREADS := 1
 export OPENBLAS_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
 
-.PHONY: venv figures test book book-check lab benchmark readme clean-notebooks clean
+.PHONY: venv figures test test-fast book book-check lab benchmark readme clean-notebooks clean
 
 venv: $(STAMP)
 
@@ -31,10 +31,23 @@ $(STAMP): environment.txt pyproject.toml
 figures: $(STAMP)
 	$(PY) -m vsa reproduce --out $(OUT) --figures figures
 
-## test: lint (ruff), the package tests and the execution of every book chapter
+LINT := $(VENV)/bin/ruff check vsa tests benchmarks tools book/make_toc.py book/check_render.py
+
+## test-fast: the edit loop: lint and the package tests that take seconds, on two workers
+##            (no long closed loop, no chapter executed, no book built)
+test-fast: $(STAMP)
+	$(LINT)
+	$(PY) -m pytest -n 2 -q -m "not slow and not notebook"
+
+## test: the whole suite: lint, every package test, every book chapter executed (fast mode,
+##       two kernels at a time), the book built from them and rendered
 test: $(STAMP)
-	$(VENV)/bin/ruff check vsa tests benchmarks tools book/make_toc.py book/check_render.py
-	$(PY) -m pytest
+	$(LINT)
+	$(PY) -m pytest -n 2 -q -m "not notebook"
+	$(PY) -m pytest -n 2 -q -m notebook tests/test_notebooks.py
+	$(PY) -m pytest -q -m notebook tests/test_book_build.py
+	@command -v chromium >/dev/null || echo "note: the rendered-book check was SKIPPED: chromium is not \
+	installed (apt-get install -y chromium enables it; .ci/run installs it)"
 
 ## book: execute every chapter and build the HTML book into book/_build/html
 ##       (a cell that raises fails the build; `VSA_FAST=1 make book` for the fast mode).

@@ -1,8 +1,8 @@
 """Benchmark of SLMPC: one step by stage (the numpy stages the book teaches), the 16 s loop, DAQP vs CVXPY.
 
-Run: ``make benchmark`` (or ``.venv/bin/python benchmarks/bench_slmpc.py``). BLAS is pinned
+Run: ``make benchmark`` (or ``.venv/bin/python benchmarks/bench_slmpc.py [--quick]``). BLAS is pinned
 to one thread; all numbers are medians measured in this one run. The per-stage times and QP
-iterations are what :func:`vsa.simulate.simulate` records from the controller's diagnostics
+iterations are what :func:`vsa.lab.simulate.simulate` records from the controller's diagnostics
 (``SimResult.stage_times``, ``SimResult.iterations``).
 """
 from __future__ import annotations
@@ -14,29 +14,33 @@ import time
 import numpy as np
 from threadpoolctl import threadpool_info, threadpool_limits
 
+from vsa.core.model import VSAModel
+from vsa.core.slmpc import SLMPC
 from vsa.experiment import machine_name
-from vsa.model import VSAModel
-from vsa.reference import paper_reference
-from vsa.simulate import simulate
-from vsa.slmpc import SLMPC
+from vsa.lab.reference import paper_reference
+from vsa.lab.simulate import simulate
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="a smoke run: a 1 s loop, few replayed steps")
     ap.add_argument("--repeats", type=int, default=3, help="closed-loop repetitions")
     ap.add_argument("--cvxpy-steps", type=int, default=150, help="steps replayed with CVXPY")
     args = ap.parse_args()
+    duration = 16.0
+    if args.quick:
+        args.repeats, args.cvxpy_steps, duration = 1, 5, 1.0
     model = VSAModel()
-    ref = paper_reference()
+    ref = paper_reference(duration=duration)
     with threadpool_limits(1):
         blas = [(i["internal_api"], i["num_threads"]) for i in threadpool_info()]
         walls = []
         for _ in range(args.repeats):
             t0 = time.perf_counter()
-            res = simulate(SLMPC(model, backend="numpy"), model, ref, warmup=5, progress=False)
+            res = simulate(SLMPC(model), model, ref, warmup=5, progress=False)
             walls.append(time.perf_counter() - t0)
         print(f"machine: {machine_name()}; BLAS {blas}")
-        print(f"16 s closed loop, numpy stages (1601 steps, plant RK4 x2): wall median "
+        print(f"{duration:g} s closed loop, numpy stages ({ref.n} steps, plant RK4 x2): wall median "
               f"{statistics.median(walls):.3f} s over {args.repeats} runs")
         for k in ("linearize", "discretize", "condense", "solve", "total"):
             v = res.stage_times[k] * 1e6
@@ -45,8 +49,7 @@ def main() -> None:
         print(f"  QP iterations: median {np.median(it):.0f}, max {it.max()}")
         # DAQP vs CVXPY on the same states (replayed from the closed loop), cold starts
         idx = np.linspace(0, ref.n - 1, args.cvxpy_steps).astype(int)
-        fast = SLMPC(model, warm_start=False, backend="numpy")
-        slow = SLMPC(model, solver="cvxpy", backend="numpy")
+        fast, slow = SLMPC(model, warm_start=False), SLMPC(model, solver="cvxpy")
         tf, tc, diff = [], [], []
         u_init = model.initial_state()[1]
         for k in idx:
@@ -60,8 +63,7 @@ def main() -> None:
             diff.append(np.abs(a - b).max())
         mf, mc = np.median(tf), np.median(tc)
         print(f"replayed {len(idx)} steps, cold start: DAQP median {mf * 1e3:.3f} ms, CVXPY (Clarabel) "
-              f"median {mc * 1e3:.3f} ms, CVXPY/DAQP = {mc / mf:.0f}x; "
-              f"largest input difference {max(diff):.2e} A")
+              f"median {mc * 1e3:.3f} ms, CVXPY/DAQP = {mc / mf:.0f}x; largest input difference {max(diff):.2e} A")
 
 
 if __name__ == "__main__":

@@ -1,12 +1,14 @@
 """Shared helpers of ``test_notebooks.py`` and ``test_book_build.py``: executing the chapters.
 
-Each chapter ``book/*.ipynb`` is executed at most once per test session (the result is kept
-in memory), in the fast mode: ``test_notebooks.py`` checks that every cell runs, and
-``test_book_build.py`` builds the HTML book from the executed copies instead of executing
-every chapter a second time.
+Each chapter ``book/*.ipynb`` is executed in the fast mode at most once for a given content of
+the chapter and of the package: the executed copy is kept in ``book/_build/.executed/`` under a
+key of both, so ``test_notebooks.py`` (which checks that every cell runs, on several workers)
+and ``test_book_build.py`` (which builds the HTML book from the executed copies, in a later
+process) execute no chapter twice.
 """
 from __future__ import annotations
 
+import hashlib
 import os
 import re
 from pathlib import Path
@@ -53,10 +55,21 @@ class NotebookFailed(Exception):
 
 
 _results: dict[Path, nbformat.NotebookNode | NotebookFailed] = {}
+EXECUTED = BOOK / "_build" / ".executed"
+
+
+def _key(path: Path) -> str:
+    """SHA-256 of the chapter, the package's source and the kernel's ``VSA_*`` switches and compiler."""
+    h = hashlib.sha256(path.read_bytes())
+    for f in sorted((ROOT / "vsa").rglob("*.py")):
+        h.update(f.read_bytes())
+    env = kernel_env()
+    h.update(repr(sorted((k, v) for k, v in env.items() if k.startswith("VSA_") or k == "CC")).encode())
+    return h.hexdigest()[:24]
 
 
 def execute(path: Path) -> nbformat.NotebookNode:
-    """Execute ``path`` with cwd ``book/`` (once per session); return the executed notebook.
+    """Execute ``path`` with cwd ``book/`` (once for this chapter and package); return the executed notebook.
 
     Raises
     ------
@@ -64,6 +77,9 @@ def execute(path: Path) -> nbformat.NotebookNode:
         With the failing cell's source and traceback (nbclient's message).
     """
     path = Path(path).resolve()
+    done = EXECUTED / f"{path.stem}-{_key(path)}.ipynb"
+    if path not in _results and done.exists():
+        _results[path] = nbformat.read(done, as_version=4)
     if path not in _results:
         nb = nbformat.read(path, as_version=4)
         client = nbclient.NotebookClient(
@@ -72,6 +88,12 @@ def execute(path: Path) -> nbformat.NotebookNode:
         try:
             client.execute(env=kernel_env())
             _results[path] = nb
+            EXECUTED.mkdir(parents=True, exist_ok=True)
+            for old in EXECUTED.glob(f"{path.stem}-*.ipynb"):
+                old.unlink()
+            tmp = done.with_suffix(f".{os.getpid()}.tmp")
+            nbformat.write(nb, tmp)
+            os.replace(tmp, done)
         except CellExecutionError as err:
             _results[path] = NotebookFailed(f"{path.name}: a cell raised\n{err}")
         except CellTimeoutError as err:

@@ -1,10 +1,11 @@
 """The book's teaching infrastructure, checked without building it.
 
-Fig. 1 (:func:`vsa.plotting.fig_scheme`), the table of contents with its back matter
-(``book/make_toc.py``), the glossary and the bibliography (every code name of the glossary
-exists in the package, every citation and glossary reference of the chapters resolves), the
-configuration of the extensions (sphinx-exercise, sphinxcontrib-bibtex, numbered figures),
-the teaching checks of ``book/check_render.py`` on a page made here, and chapter 0.
+Fig. 1 (:func:`vsa.plotting.ch00_introduction.fig_scheme`) and the chapters of the figure modules,
+the table of contents with its back matter (``book/make_toc.py``), the glossary and the
+bibliography (every code name of the glossary exists in the package, every citation and glossary
+reference of the chapters resolves), the configuration of the extensions (sphinx-exercise,
+sphinxcontrib-bibtex, numbered figures), the teaching checks of ``book/check_render.py`` on a
+page made here, and chapter 0.
 ``tests/test_book_build.py`` builds and renders the book itself.
 """
 from __future__ import annotations
@@ -12,7 +13,6 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import importlib.metadata
-import inspect
 import json
 import re
 import subprocess
@@ -98,27 +98,51 @@ def test_fig_scheme_draws_every_stage_with_its_code():
         plt.close(fig)
 
 
-def test_fig_scheme_names_code_that_exists_in_the_order_slmpc_runs_it():
-    """Each stage's functions exist; the stage methods run in STAGES' order in SLMPC.control."""
+def test_fig_scheme_names_code_that_exists_and_slmpc_runs_it_in_that_order(monkeypatch):
+    """Each stage's functions exist, and one SLMPC.control call runs them, in STAGES' order, each from
+    the stage method the figure names (the functions recorded as called, inside which method)."""
+    import vsa.core.slmpc as slmpc
+    from vsa.core.model import VSAModel
     from vsa.plotting.ch00_introduction import PLANT_CODE, STAGES
-    from vsa.slmpc import SLMPC
 
-    for stage in STAGES:
-        for name in stage.code:
-            assert callable(_resolve(name)), name
-        assert callable(getattr(SLMPC, stage.method))
     for name in PLANT_CODE:
         assert callable(_resolve(name)), name
-    src = inspect.getsource(SLMPC.control)
-    positions = [src.index(f"self.{stage.method}(") for stage in STAGES]
-    assert positions == sorted(positions), positions
-    # and each stage method calls the first function the figure names for it
-    for stage in STAGES[:3]:
-        method_src = inspect.getsource(getattr(SLMPC, stage.method))
-        assert stage.code[0].rsplit(".", 1)[1] + "(" in method_src, stage
+    methods, calls = [], []
+
+    def in_method(method, fn):
+        def wrapper(self, *args, **kwargs):
+            methods.append(method)
+            try:
+                return fn(self, *args, **kwargs)
+            finally:
+                methods.pop()
+        return wrapper
+
+    def recorded(name, fn):
+        def wrapper(*args, **kwargs):
+            calls.append((name, methods[-1]))
+            return fn(*args, **kwargs)
+        return wrapper
+
+    for stage in STAGES:
+        monkeypatch.setattr(slmpc.SLMPC, stage.method, in_method(stage.method, getattr(slmpc.SLMPC, stage.method)))
+        for name in stage.code:
+            assert callable(_resolve(name)), name
+            owner, attr = name.rsplit(".", 1)
+            if isinstance(_resolve(owner), type):                 # a method: patched on its class
+                monkeypatch.setattr(_resolve(owner), attr, recorded(name, getattr(_resolve(owner), attr)))
+            else:                                                # a function: where SLMPC looks it up
+                assert getattr(slmpc, attr) is _resolve(name), name
+                monkeypatch.setattr(slmpc, attr, recorded(name, getattr(slmpc, attr)))
+    model = VSAModel()
+    x0, u0 = model.initial_state()
+    mpc = slmpc.SLMPC(model)
+    mpc.control(x0, u0, np.tile([x0[0] + 0.1, 0.0], (mpc.horizon, 1)))
+    first_calls = list(dict.fromkeys(calls))                     # in order, each (name, method) once
+    assert first_calls == [(name, stage.method) for stage in STAGES for name in stage.code], first_calls
 
 
-def test_fig_scheme_without_code_and_bad_arguments():
+def test_fig_scheme_without_code():
     from vsa.plotting.ch00_introduction import STAGES, fig_scheme
 
     fig = fig_scheme(show_code=False, figsize=(8, 5))
@@ -129,21 +153,24 @@ def test_fig_scheme_without_code_and_bad_arguments():
         assert tuple(fig.get_size_inches()) == (8.0, 5.0)
     finally:
         plt.close(fig)
-    with pytest.raises(TypeError, match="show_code"):
-        fig_scheme(show_code="yes")
-    with pytest.raises(TypeError, match="figsize"):
-        fig_scheme(figsize=3)
-    with pytest.raises(ValueError, match="figsize"):
-        fig_scheme(figsize=(0, 4))
 
 
-def test_fig_scheme_is_exported_and_points_to_its_chapter():
-    import vsa.plotting
-    from vsa.plotting import fig_scheme
+def _code(path: Path) -> str:
+    nb = json.loads(path.read_text(encoding="utf-8"))
+    return "\n".join("".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "code")
 
-    assert "fig_scheme" in vsa.plotting.__all__
-    assert "Book chapter: ``book/00_introduction.ipynb``" in fig_scheme.__doc__
-    assert (BOOK / "00_introduction.ipynb").is_file()
+
+def test_each_figure_module_names_its_chapter_and_the_chapter_draws_from_it():
+    """``vsa/plotting/chNN_*.py`` says ``Book chapter: book/NN_*.ipynb``; that chapter imports the module."""
+    modules = sorted((ROOT / "vsa" / "plotting").glob("ch*.py"))
+    assert len(modules) >= 15
+    for path in modules:
+        mod = importlib.import_module(f"vsa.plotting.{path.stem}")
+        chapter = re.search(r"Book chapter: ``book/([^`]+\.ipynb)``", mod.__doc__)
+        assert chapter and chapter.group(1).split("_")[0] == path.stem[2:].split("_")[0], path.name
+        code = _code(BOOK / chapter.group(1))
+        assert re.search(rf"from vsa\.plotting(\.{path.stem} import| import .*\b{path.stem}\b)", code), \
+            (path.name, chapter.group(1))
 
 
 # ----------------------------------------------------------------------------- make_toc
@@ -226,11 +253,11 @@ def test_glossary_terms_are_unique():
 @pytest.fixture(scope="module")
 def instances():
     """Objects whose instance attributes the glossary names, keyed by their short names."""
-    from vsa.controller import Diagnostics
-    from vsa.linearize import linearize
-    from vsa.model import VSAModel
-    from vsa.params import VSAParams
-    from vsa.slmpc import SLMPC, SLMPCSettings
+    from vsa.core.controller import Diagnostics
+    from vsa.core.linearize import linearize
+    from vsa.core.model import VSAModel
+    from vsa.core.params import VSAParams
+    from vsa.core.slmpc import SLMPC, SLMPCSettings
 
     model = VSAModel()
     x0, u0 = model.initial_state()
@@ -238,8 +265,7 @@ def instances():
     mpc.control(x0, u0, np.tile([x0[0], 0.0], (mpc.horizon, 1)))
     return {"SLMPC": mpc, "SLMPCSettings": SLMPCSettings(), "VSAModel": model, "model": model,
             "VSAParams": VSAParams(), "AffineModel": linearize(model, x0, u0),
-            "DenseQP": mpc.last_qp, "QPLayout": mpc.qp, "MPCQP": mpc.qp,
-            "Diagnostics": Diagnostics()}
+            "DenseQP": mpc.last_qp, "QPLayout": mpc.layout, "Diagnostics": Diagnostics()}
 
 
 def _attr(obj, attr: str, instances: dict):

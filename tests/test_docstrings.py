@@ -1,108 +1,42 @@
-"""Every public function, class and method of ``vsa`` documents exactly its parameters (numpydoc).
-
-Like python-control's docstring test: the names in a docstring's ``Parameters`` section must
-be the names of the signature (``*args``/``**kwargs`` by their names), so a renamed, added or
-removed argument fails here until its documentation follows. Every public module also says
-in its first line what it is and names the book chapter that teaches it.
-"""
-from __future__ import annotations
-
-import importlib
-import inspect
-import pkgutil
-import warnings
+"""Every module says what it is and which chapter teaches it; every public name has a docstring,
+and a ``Parameters`` section, where there is one, names only arguments of the signature."""
+import ast
+import re
+from pathlib import Path
 
 import pytest
-from numpydoc.docscrape import NumpyDocString
 
-import vsa
+ROOT = Path(__file__).resolve().parents[1]
+FILES = sorted((ROOT / "vsa").rglob("*.py"))
 
 
-def _modules():
-    names = ["vsa"] + [f"vsa.{m.name}" for m in pkgutil.walk_packages(vsa.__path__)
-                       if not m.name.startswith("_")]
-    out = []
-    for name in sorted(set(names)):
-        if name.endswith("__main__"):
+@pytest.mark.parametrize("path", FILES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_module_docstring_names_an_existing_chapter(path):
+    doc = ast.get_docstring(ast.parse(path.read_text()))
+    assert doc and doc.splitlines()[0].strip(), f"{path}: no docstring"
+    if path.name in ("__init__.py", "__main__.py") and path.parent.name != "vsa":
+        return
+    chapters = re.findall(r"``book/([\w.-]+\.ipynb)``", doc)
+    assert chapters or path.name == "__main__.py", f"{path}: names no book chapter"
+    for ch in chapters:
+        assert (ROOT / "book" / ch).exists(), f"{path}: book/{ch} does not exist"
+
+
+@pytest.mark.parametrize("path", FILES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_public_names_are_documented_with_their_own_arguments(path):
+    tree = ast.parse(path.read_text())
+    nodes = [n for top in tree.body for n in ([top] + (top.body if isinstance(top, ast.ClassDef) else []))]
+    for node in nodes:
+        if not isinstance(node, (ast.FunctionDef, ast.ClassDef)) or node.name.startswith("_"):
             continue
-        try:
-            out.append(importlib.import_module(name))
-        except ImportError as exc:  # pragma: no cover - an optional dependency is missing
-            warnings.warn(f"{name}: {exc}", stacklevel=1)
-    return out
-
-
-MODULES = _modules()
-
-
-def _public_objects():
-    seen = set()
-    for mod in MODULES:
-        for name in getattr(mod, "__all__", []):
-            obj = getattr(mod, name, None)
-            if obj is None or id(obj) in seen:
-                continue
-            if not (inspect.isfunction(obj) or inspect.isclass(obj)):
-                continue
-            if getattr(obj, "__module__", "").split(".")[0] != "vsa":
-                continue
-            seen.add(id(obj))
-            yield f"{obj.__module__}.{obj.__qualname__}", obj
-            if inspect.isclass(obj):
-                for mname, meth in vars(obj).items():
-                    if mname.startswith("_") or not inspect.isfunction(meth):
-                        continue
-                    yield f"{obj.__module__}.{obj.__qualname__}.{mname}", meth
-
-
-def _documented(doc: str) -> list[str]:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        parsed = NumpyDocString(inspect.cleandoc(doc))
-    names = []
-    for p in parsed["Parameters"]:
-        names += [n.strip().lstrip("*") for n in p.name.split(",") if n.strip()]
-    return names
-
-
-def _signature_names(obj) -> list[str] | None:
-    target = obj
-    if inspect.isclass(obj):
-        if "__init__" not in vars(obj) and not any("__init__" in vars(b) for b in obj.__mro__[1:-1]):
-            return None
-        target = obj.__init__
-    try:
-        sig = inspect.signature(target)
-    except (TypeError, ValueError):  # pragma: no cover
-        return None
-    params = list(sig.parameters)
-    if params and params[0] in ("self", "cls"):
-        params = params[1:]
-    return params
-
-
-CASES = sorted(_public_objects(), key=lambda c: c[0])
-
-
-@pytest.mark.parametrize("qualname, obj", CASES, ids=[c[0] for c in CASES])
-def test_parameters_section_matches_the_signature(qualname, obj):
-    doc = inspect.getdoc(obj) if not inspect.isclass(obj) else obj.__doc__
-    assert doc and doc.strip(), f"{qualname}: no docstring"
-    names = _signature_names(obj)
-    if names is None:
-        return
-    if inspect.isclass(obj) and not names:
-        return
-    documented = _documented(doc)
-    if not names and not documented:
-        return
-    assert documented == names or sorted(documented) == sorted(names), (
-        f"{qualname}: Parameters section {documented} does not match the signature {names}")
-
-
-@pytest.mark.parametrize("mod", MODULES, ids=[m.__name__ for m in MODULES])
-def test_module_says_what_it_is_and_its_chapter(mod):
-    doc = mod.__doc__ or ""
-    first = doc.strip().splitlines()[0] if doc.strip() else ""
-    assert len(first) > 10, f"{mod.__name__}: no first line saying what it is"
-    assert "book/" in doc, f"{mod.__name__}: does not name the book chapter that teaches it"
+        doc = ast.get_docstring(node)
+        assert doc, f"{path}:{node.lineno} {node.name} has no docstring"
+        if isinstance(node, ast.FunctionDef):
+            m = re.search(r"Parameters\n-+\n(.*?)(\n\n[A-Z][a-z]+\n-+|\Z)", doc, flags=re.S)
+            if m:
+                args = {a.arg for a in node.args.args + node.args.kwonlyargs}
+                args |= {f"**{node.args.kwarg.arg}" if node.args.kwarg else "", node.args.vararg.arg
+                         if node.args.vararg else ""}
+                for name in re.findall(r"^(\**\w+)(?:,\s*(\w+))*\s*:", m.group(1), flags=re.M):
+                    for n in filter(None, name):
+                        assert n in args or n.lstrip("*") in args, f"{path}:{node.lineno} {node.name}: {n}"

@@ -1,237 +1,198 @@
-"""Tests of vsa.io: atomic writers (modes under the umask), output-path checks, staged folders, signals."""
+"""Tests of vsa.io: paths resolved before the guards, a set renamed in as one, foreign files untouched."""
+import hashlib
+import json
 import os
 import signal
 import stat
 import subprocess
 import sys
-import textwrap
-import time
 
-import numpy as np
 import pytest
 
-from vsa.io import (
-    INCOMPLETE_MARKER,
-    OutputPathError,
-    StagedDir,
-    atomic_write,
-    check_output_dir,
-    check_output_file,
-    exchange_dirs,
-    remove_stale_staging,
-    save_npz_atomic,
-    signals_raise,
-    write_bytes_atomic,
-    write_text_atomic,
-)
+from vsa.io import OptionError, StagedSet, output_dir, output_file, resolved, signals_deferred
 
 
-@pytest.fixture
-def umask022():
-    old = os.umask(0o022)
-    try:
-        yield
-    finally:
-        os.umask(old)
+def _tree(folder):
+    """Every file under ``folder`` with its bytes (the staging folders included)."""
+    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
-def _mode(p):
-    return stat.S_IMODE(os.stat(p).st_mode)
+def _write_set(dirs, manifest, files, stale=()):
+    """Stage ``files`` ({option: {name: bytes}}) and commit them."""
+    with StagedSet(dirs, manifest) as st:
+        for option, named in files.items():
+            for name, data in named.items():
+                (st.folder(option) / name).write_bytes(data)
+        st.commit({"run": "test"}, stale)
 
 
-def test_files_are_created_with_the_users_umask(tmp_path, umask022):
-    for p in (write_text_atomic(tmp_path / "a.md", "x"), write_bytes_atomic(tmp_path / "b.bin", b"x"),
-              save_npz_atomic(tmp_path / "c.npz", x=np.arange(2))):
-        assert _mode(p) == 0o644, oct(_mode(p))
-    old = os.umask(0o027)
-    try:
-        assert _mode(write_text_atomic(tmp_path / "d.md", "x")) == 0o640
-    finally:
-        os.umask(old)
-    # a staged folder and the files in it follow the umask too (not mkdtemp's 0700)
-    out = tmp_path / "res"
-    with StagedDir(out) as st:
-        write_text_atomic(st.path / "r.json", "{}")
-        st.commit()
-    assert _mode(out) == 0o755 and _mode(out / "r.json") == 0o644
+def test_out_dotdot_of_the_current_folder_is_caught_as_the_current_folder(tmp_path, monkeypatch):
+    work = tmp_path / "work"
+    (work / "sub").mkdir(parents=True)
+    monkeypatch.chdir(work)
+    for path in (".", f"../{work.name}", "sub/..", str(work), str(tmp_path), "/"):
+        with pytest.raises(OptionError, match="the current folder") as info:
+            output_dir(path, "out")
+        assert info.value.option == "out" and "\n" not in str(info.value)
+    assert output_dir("sub/../results", "out") == work / "results"        # resolved, not compared as text
 
 
-def test_atomic_write_leaves_no_temporary_file_on_error_or_interrupt(tmp_path):
-    target = tmp_path / "t.txt"
-    target.write_text("old")
-
-    def fail(fh):
-        fh.write("half")
-        raise KeyboardInterrupt
-
-    with pytest.raises(KeyboardInterrupt):
-        atomic_write(target, fail, "w")
-    assert target.read_text() == "old" and sorted(p.name for p in tmp_path.iterdir()) == ["t.txt"]
-    with pytest.raises(ValueError, match="mode"):
-        atomic_write(target, fail, "a")
+def test_a_symlink_loop_is_refused_in_one_line(tmp_path):
+    (tmp_path / "a").symlink_to(tmp_path / "b")
+    (tmp_path / "b").symlink_to(tmp_path / "a")
+    for path in (tmp_path / "a", tmp_path / "a" / "res"):
+        with pytest.raises(OptionError, match="cannot be resolved") as info:
+            output_dir(path, "out")
+        assert "\n" not in str(info.value) and info.value.option == "out"
+    with pytest.raises(OptionError, match="must be a path"):
+        resolved("", "out")
 
 
-def test_check_output_dir_and_file(tmp_path):
+def test_a_file_in_the_way_is_refused(tmp_path):
     (tmp_path / "f.txt").write_text("x")
-    (tmp_path / "d").mkdir()
-    assert check_output_dir(tmp_path / "new" / "deeper", "--out") == tmp_path / "new" / "deeper"
-    assert check_output_dir(tmp_path / "d", "--out") == tmp_path / "d"
-    cases = [(tmp_path / "f.txt", "exists and is not a folder"),
-             (tmp_path / "f.txt" / "sub", "is not a folder"),
-             ("/proc/vsa-not-writable", "cannot write"),
-             ("", "must be a folder path")]
-    for path, msg in cases:
-        with pytest.raises(OutputPathError, match=msg) as info:
-            check_output_dir(path, "--out")
-        assert str(info.value).startswith("--out: ") and info.value.option == "--out"
-    assert check_output_file(tmp_path / "new" / "s.csv", "--out").name == "s.csv"
-    for path, msg in [(tmp_path / "d", "is a folder"), (tmp_path / "f.txt" / "s.csv", "is not a folder"),
-                      ("/proc/vsa.csv", "cannot write"), (str(tmp_path / "x") + os.sep, "is a folder")]:
-        with pytest.raises(OutputPathError, match=msg):
-            check_output_file(path, "--out")
-    # the checks leave nothing behind (the probe file is removed)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["d", "f.txt"]
-    assert list((tmp_path / "d").iterdir()) == []
+    for path in (tmp_path / "f.txt", tmp_path / "f.txt" / "sub"):
+        with pytest.raises(OptionError, match="is not a folder"):
+            output_dir(path, "out")
+    assert output_dir(tmp_path / "new" / "deeper", "out") == tmp_path / "new" / "deeper"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.txt"]              # checking made nothing
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root can write in a read-only folder")
-def test_check_output_dir_unwritable_parent(tmp_path):
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o555)
-    try:
-        with pytest.raises(OutputPathError, match="cannot write"):
-            check_output_dir(ro / "out", "--out")
-    finally:
-        ro.chmod(0o755)
+def test_an_unwritable_folder_is_refused_before_any_work(tmp_path):
+    target = output_dir("/proc/vsa-results", "out")             # passes the path checks ...
+    with pytest.raises(OptionError, match="cannot write in /proc/vsa-results"):
+        with StagedSet({"out": target}, target / "manifest.json"):      # ... not the first write
+            pytest.fail("entered")
+    with pytest.raises(OptionError, match="cannot write"):
+        output_file("/proc/vsa.csv", "--out")
 
 
-def _snapshot(folder):
-    return {p.relative_to(folder).as_posix(): p.read_bytes()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
+def test_the_sweep_file_itself_is_not_an_output(tmp_path):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("base: {}\n")
+    (tmp_path / "link.csv").symlink_to(cfg)
+    for path in (cfg, tmp_path / "link.csv", tmp_path / "x" / ".." / "c.yaml"):
+        with pytest.raises(OptionError, match="the sweep file itself"):
+            output_file(path, "--out", protect=(cfg,))
+    with pytest.raises(OptionError, match="is a folder"):
+        output_file(tmp_path, "--out")
+    assert output_file(tmp_path / "new" / "s.csv", "--out") == tmp_path / "new" / "s.csv"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.yaml", "link.csv"]   # the probe is gone
 
 
-def test_staged_dir_swaps_in_the_complete_set_and_keeps_foreign_files(tmp_path):
+def test_a_set_touches_nothing_else_and_keeps_the_folders_mode_owner_and_inode(tmp_path):
+    out, figs = tmp_path / "res", tmp_path / "figs"
+    out.mkdir()
+    (out / "notes.txt").write_text("a file of the user's")
+    (out / "sub").mkdir()
+    (out / "sub" / "x").write_text("also the user's")
+    (out / "a.npz").write_bytes(b"earlier run")
+    os.chmod(out, 0o2750)                                        # drwxr-s---
+    if os.geteuid() == 0:
+        os.chown(out, 0, 65534)                                  # root:nogroup
+    before = out.stat()
+    _write_set({"out": out, "figures": figs}, out / "manifest.json",
+               {"out": {"a.npz": b"new a", "results.json": b"{}"}, "figures": {"fig3.png": b"png"}})
+    after = out.stat()
+    assert (stat.S_IMODE(after.st_mode), after.st_uid, after.st_gid, after.st_ino, after.st_dev) == \
+        (stat.S_IMODE(before.st_mode), before.st_uid, before.st_gid, before.st_ino, before.st_dev)
+    assert stat.S_IMODE(after.st_mode) == 0o2750
+    tree = _tree(out)
+    assert tree["notes.txt"] == b"a file of the user's" and tree["sub/x"] == b"also the user's"
+    assert tree["a.npz"] == b"new a" and sorted(tree) == ["a.npz", "manifest.json", "notes.txt", "results.json",
+                                                          "sub/x"]
+    manifest = json.loads(tree["manifest.json"])
+    assert set(manifest["files"]) == {"a.npz", "results.json", "../figs/fig3.png"}
+    for name, entry in manifest["files"].items():               # the hashes are the files'
+        data = (out / name).read_bytes()
+        assert entry == {"sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data)}
+    assert manifest["provenance"] == {"run": "test"}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["figs", "res"]     # no staging folder left
+
+
+def test_the_same_folder_for_both_options_is_one_staging_folder(tmp_path):
+    out = tmp_path / "res"
+    _write_set({"out": out, "figures": out}, out / "manifest.json",
+               {"out": {"results.json": b"{}"}, "figures": {"fig3.png": b"png"}})
+    assert sorted(p.name for p in out.iterdir()) == ["fig3.png", "manifest.json", "results.json"]
+
+
+def test_stale_members_of_the_earlier_set_are_removed_foreign_files_not(tmp_path):
     out = tmp_path / "res"
     out.mkdir()
-    (out / "a.npz").write_bytes(b"old a")
-    (out / "stale.npz").write_bytes(b"old set member")
-    (out / "notes.txt").write_text("mine")
-    (out / "sub").mkdir()
-    (out / "sub" / "x").write_text("also mine")
-    owns = lambda name: name.endswith(".npz")  # noqa: E731
-    with StagedDir(out, "--out", owns=owns) as st:
-        assert st.path.parent == tmp_path and st.path.name.startswith(".res.staging-")
-        assert (st.path / INCOMPLETE_MARKER).exists()
-        write_bytes_atomic(st.path / "a.npz", b"new a")
-        assert _snapshot(out)["a.npz"] == b"old a"          # untouched until the commit
-        st.commit()
-    assert _snapshot(out) == {"a.npz": b"new a", "notes.txt": b"mine", "sub/x": b"also mine"}
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]       # no staging, no old set
+    (out / "rti.npz").write_bytes(b"earlier run")
+    (out / "mine.npz").write_bytes(b"the user's")
+    _write_set({"out": out}, out / "manifest.json", {"out": {"slmpc.npz": b"new"}},
+               stale=[out / "slmpc.npz", out / "rti.npz", out / "nmpc.npz"])
+    assert sorted(p.name for p in out.iterdir()) == ["manifest.json", "mine.npz", "slmpc.npz"]
 
 
 @pytest.mark.parametrize("exc", [RuntimeError, KeyboardInterrupt, SystemExit])
-def test_staged_dir_without_commit_leaves_the_old_set(tmp_path, exc):
+def test_without_a_commit_the_earlier_set_stays_and_new_folders_go(tmp_path, exc):
     out = tmp_path / "res"
     out.mkdir()
-    (out / "a.npz").write_bytes(b"old")
-    before = _snapshot(out)
+    (out / "a.npz").write_bytes(b"earlier run")
+    (out / "manifest.json").write_text("{}")
+    before = _tree(out)
     with pytest.raises(exc):
-        with StagedDir(out) as st:
-            write_bytes_atomic(st.path / "a.npz", b"new")
+        with StagedSet({"out": out, "figures": tmp_path / "new" / "figs"}, out / "manifest.json") as st:
+            (st.folder("out") / "a.npz").write_bytes(b"new")
+            (st.folder("figures") / "fig3.png").write_bytes(b"new")
             raise exc()
-    assert _snapshot(out) == before and sorted(p.name for p in tmp_path.iterdir()) == ["res"]
+    assert _tree(out) == before and sorted(p.name for p in tmp_path.iterdir()) == ["res"]
 
 
-def test_stale_staging_of_a_killed_run_is_removed(tmp_path):
+def test_the_staging_folder_of_a_killed_run_is_removed_a_live_ones_kept(tmp_path):
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True).stdout.strip()
     out = tmp_path / "res"
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
-                          capture_output=True, text=True).stdout.strip()
-    stale = tmp_path / f".res.staging-{dead}-abcd1234"
-    stale.mkdir()
-    (stale / INCOMPLETE_MARKER).touch()
-    alive = tmp_path / f".res.staging-{os.getpid()}-abcd1234"      # a live run's: kept
-    alive.mkdir()
-    other = tmp_path / f".other.staging-{dead}-abcd1234"            # another target's: kept
-    other.mkdir()
-    assert remove_stale_staging(out) == [stale]
-    assert not stale.exists() and alive.exists() and other.exists()
-    # killed between the two renames of a non-atomic swap: the old set is put back
-    old = tmp_path / f".res.old-{dead}-abcd1234"
-    old.mkdir()
-    (old / "a.npz").write_bytes(b"old")
-    remove_stale_staging(out)
-    assert (out / "a.npz").read_bytes() == b"old" and not old.exists()
+    (out / f".vsa-staging-{dead}-abcd").mkdir(parents=True)
+    (out / f".vsa-staging-{dead}-abcd" / "slmpc.npz").write_bytes(b"half")
+    (out / f".vsa-staging-{os.getppid()}-abcd").mkdir()          # a live process's (pytest's parent)
+    _write_set({"out": out}, out / "manifest.json", {"out": {"slmpc.npz": b"new"}})
+    assert sorted(p.name for p in out.iterdir()) == [f".vsa-staging-{os.getppid()}-abcd", "manifest.json",
+                                                     "slmpc.npz"]
 
 
-def test_exchange_dirs_swaps_atomically(tmp_path):
-    a, b = tmp_path / "a", tmp_path / "b"
-    a.mkdir()
-    b.mkdir()
-    (a / "x").write_text("a")
-    (b / "x").write_text("b")
-    if not exchange_dirs(a, b):
-        pytest.skip("no renameat2(RENAME_EXCHANGE) here")
-    assert (a / "x").read_text() == "b" and (b / "x").read_text() == "a"
-    with pytest.raises(OSError):
-        exchange_dirs(a, tmp_path / "missing")
+def test_a_mount_point_is_written_into_not_replaced(tmp_path):
+    mnt = tmp_path / "mnt"
+    mnt.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=4m", "tmpfs", str(mnt)], capture_output=True).returncode:
+        pytest.skip("cannot mount a tmpfs here")
+    try:
+        (mnt / "foreign").write_text("x")
+        ino = mnt.stat().st_ino
+        _write_set({"out": mnt, "figures": mnt / "figs"}, mnt / "manifest.json",
+                   {"out": {"results.json": b"{}"}, "figures": {"fig3.png": b"png"}})
+        assert mnt.stat().st_ino == ino and os.path.ismount(mnt)
+        assert sorted(p.name for p in mnt.iterdir()) == ["figs", "foreign", "manifest.json", "results.json"]
+    finally:
+        subprocess.run(["umount", str(mnt)], check=True)
 
 
-def test_signals_raise_turns_sigterm_into_systemexit_and_restores_the_handler():
-    before = signal.getsignal(signal.SIGTERM)
-    with pytest.raises(SystemExit) as info:
-        with signals_raise():
-            os.kill(os.getpid(), signal.SIGTERM)
-            time.sleep(5)                       # the handler raises here
-    assert info.value.code == 128 + signal.SIGTERM
-    assert signal.getsignal(signal.SIGTERM) == before
+def test_signals_are_held_back_during_the_block_then_delivered():
+    before = signal.getsignal(signal.SIGINT)
+    reached = []
+    with pytest.raises(KeyboardInterrupt):
+        with signals_deferred():
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(1000):                                # the handler would run here
+                reached.append(1)
+    assert len(reached) == 1000 and signal.getsignal(signal.SIGINT) is before
 
 
-def test_sigterm_during_a_staged_write_removes_the_staging_folder(tmp_path):
-    out = tmp_path / "res"
-    out.mkdir()
-    (out / "a.txt").write_text("old")
-    code = textwrap.dedent(f"""
-        import os, signal, time
-        from pathlib import Path
-        from vsa.io import StagedDir, signals_raise, write_text_atomic
-        with signals_raise(), StagedDir({str(out)!r}) as st:
-            write_text_atomic(st.path / "a.txt", "new")
-            print("ready", flush=True)
-            time.sleep(30)
-            st.commit()
-    """)
-    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
-    assert proc.stdout.readline().strip() == "ready"
-    proc.send_signal(signal.SIGTERM)
-    assert proc.wait(timeout=20) == 128 + signal.SIGTERM
-    assert (out / "a.txt").read_text() == "old"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
+def test_an_interrupt_amid_the_set_up_leaves_nothing_behind(tmp_path, monkeypatch):
+    import tempfile
 
+    real, calls = tempfile.mkdtemp, []
 
-def test_a_swallowed_signal_still_stops_the_commit(tmp_path):
-    """SIGTERM landing in a ``__del__`` loses its exception; the commit must still refuse."""
-    out = tmp_path / "res"
-    out.mkdir()
-    (out / "a.txt").write_text("old")
-    code = textwrap.dedent(f"""
-        import gc, os, signal, sys, time
-        from vsa.io import StagedDir, signals_raise, write_text_atomic
-        class Swallow:
-            def __del__(self):
-                os.kill(os.getpid(), signal.SIGTERM)
-                time.sleep(0.5)          # the handler raises here, inside __del__: ignored
-        with signals_raise(), StagedDir({str(out)!r}) as st:
-            write_text_atomic(st.path / "a.txt", "new")
-            Swallow()
-            gc.collect()
-            print("survived", flush=True)
-            st.commit()
-        print("committed", flush=True)
-    """)
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
-    assert proc.stdout.split() == ["survived"]
-    assert proc.returncode == 128 + signal.SIGTERM
-    assert "Exception ignored" not in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
-    assert (out / "a.txt").read_text() == "old"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
+    def second_is_interrupted(*a, **k):
+        calls.append(1)
+        if len(calls) == 2:                                      # the figures' staging folder
+            raise KeyboardInterrupt
+        return real(*a, **k)
+
+    monkeypatch.setattr(tempfile, "mkdtemp", second_is_interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        with StagedSet({"out": tmp_path / "res", "figures": tmp_path / "figs"}, tmp_path / "res" / "manifest.json"):
+            pytest.fail("entered")
+    assert list(tmp_path.iterdir()) == []

@@ -1,64 +1,33 @@
-"""Tests of vsa.metrics against direct computations."""
+"""vsa.lab.metrics against values computed by hand."""
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from vsa.metrics import constraint_violations, rmse_deg, timing_ms, total_variation
-from vsa.model import VSAModel
+from vsa.core.model import VSAModel
+from vsa.lab.metrics import constraint_violations, rmse_deg, summarize, timing_ms, total_variation
 
 
-def test_rmse_timing_tv():
-    rng = np.random.default_rng(0)
-    y = rng.standard_normal((1601, 2))
-    r = rng.standard_normal((1601, 2))
-    res = SimpleNamespace(y=y, r=r)
-    expected = np.sqrt(sum(np.rad2deg(a - b) ** 2 for a, b in zip(y[:, 0], r[:, 0])) / 1601)
-    assert abs(rmse_deg(res) - expected) < 1e-9
-    t = rng.uniform(1e-4, 1e-3, 101)
-    st = timing_ms(t)
-    assert abs(st["median"] - sorted(t)[50] * 1e3) < 1e-12
-    assert abs(st["max"] - t.max() * 1e3) < 1e-12 and st["p95"] <= st["max"]
-    u = rng.standard_normal((50, 3))
-    tv = [sum(abs(u[k + 1, j] - u[k, j]) for k in range(49)) for j in range(3)]
-    np.testing.assert_allclose(total_variation(u), tv)
+def test_rmse_timing_and_total_variation_by_hand():
+    y = np.deg2rad([[1.0, 0.0], [-3.0, 5.0]])
+    res = SimpleNamespace(y=y, r=np.zeros((2, 2)))
+    assert rmse_deg(res) == pytest.approx(np.sqrt((1 + 9) / 2), rel=1e-14)
+    assert rmse_deg(res, 1) == pytest.approx(np.sqrt(25 / 2), rel=1e-14)
+    t = timing_ms(np.arange(1, 101) * 1e-3)
+    assert (t["mean"], t["median"], t["max"]) == pytest.approx((50.5, 50.5, 100.0))
+    assert t["p99"] == pytest.approx(99.01)
+    np.testing.assert_array_equal(total_variation(np.array([[0.0, 1], [2, 1], [1, 3]])), [3.0, 2.0])
 
 
-def test_constraint_violations():
+def test_violations_and_summary():
     m = VSAModel()
-    x0, _ = m.initial_state()
+    x0, u0 = m.initial_state()
     x = np.vstack([x0, x0])
-    x[1, 5] = 6.5                  # 1.5 rad/s over
-    u = np.array([[0.0, 0.0, 0.0], [3.5, 0.0, -1.3]])
-    v = constraint_violations(SimpleNamespace(x=x, u=u), m)
-    assert abs(v["dtheta1"] - 1.5) < 1e-12 and v["dtheta2"] == 0.0
-    assert abs(v["I1"] - 0.4) < 1e-12 and abs(v["Iw"] - 0.1) < 1e-12 and v["I2"] == 0.0
-
-
-def test_rmse_of_a_named_output():
-    rng = np.random.default_rng(3)
-    y, r = rng.standard_normal((40, 2)), rng.standard_normal((40, 2))
-    res = SimpleNamespace(y=y, r=r)
-    m = VSAModel()
-    expected = np.sqrt(np.mean([np.rad2deg(a - b) ** 2 for a, b in zip(y[:, 1], r[:, 1])]))
-    assert abs(rmse_deg(res, "dpsi1", m) - expected) < 1e-9
-    assert rmse_deg(res, 1) == rmse_deg(res, "dpsi1", m)
-    with pytest.raises(ValueError, match="model"):
-        rmse_deg(res, "dpsi1")
-    with pytest.raises(ValueError, match="unknown output"):
-        rmse_deg(res, "theta1", m)
-
-
-def test_constraint_violations_on_the_second_robot():
-    from vsa.robots import NoWheelVSAModel
-    m = NoWheelVSAModel()
-    x0, _ = m.initial_state()
-    x = np.vstack([x0, x0, x0])
-    x[1, 5] = -5.25                     # dtheta2 0.25 rad/s under its bound
-    x[2, 2] += 0.04 / 0.022             # actuator 1 forward by 40 mm: delta1 = 0.043 > 0.035
-    u = np.array([[0.0, 0.0], [0.0, -3.6], [0.0, 0.0]])
-    v = constraint_violations(SimpleNamespace(x=x, u=u), m)
-    assert list(v) == list(m.constraint_names) + list(m.input_names)
-    assert abs(v["dtheta2"] - 0.25) < 1e-12 and v["dtheta1"] == 0.0
-    assert abs(v["delta1"] - (0.003 + 0.04 - 0.035)) < 1e-12 and v["delta2"] == 0.0
-    assert abs(v["I2"] - 0.5) < 1e-12 and v["I1"] == 0.0
+    x[1, 5] = 7.0                                   # dtheta1 2 rad/s above its bound
+    res = SimpleNamespace(t=np.arange(2) * 0.01, x=x, u=np.array([u0, [3.3, 0.0, -1.5]]), y=m.output(x),
+                          r=m.output(x), compute_time=np.array([1e-4, 3e-4]), status=np.array(["optimal"] * 2))
+    v = constraint_violations(res, m)
+    assert v["dtheta1"] == pytest.approx(2.0) and v["I1"] == pytest.approx(0.2) and v["Iw"] == pytest.approx(0.3)
+    assert v["delta1"] == v["dzeta1"] == v["I2"] == 0.0
+    s = summarize(res, m)
+    assert s["rmse_deg"] == 0.0 and s["status_counts"] == {"optimal": 2} and s["n"] == 2

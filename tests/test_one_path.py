@@ -1,39 +1,40 @@
-"""The README's module chain is the call chain of the controllers (issue 8: one path).
+"""One sample of each controller runs the modules the README names, in order, and no more code than that.
 
-A profiler hook records which ``vsa`` modules' functions run, in order, during one
-``control`` call; the order in which the stage modules are first entered must be the chain
-the README states for that controller.
+A profiler hook records which ``vsa`` modules' functions run during one ``control`` call; the
+order in which the stage modules are first entered must be the README's chain, and the files a
+default SLMPC sample executes must stay readable in one sitting (<= 2,500 lines in all).
 """
-from __future__ import annotations
-
 import re
 import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
-from vsa.model import VSAModel
+import vsa
+from vsa.core.model import VSAModel
+from vsa.core.rti import RTI
+from vsa.core.slmpc import SLMPC
 
 README = Path(__file__).resolve().parents[1] / "README.md"
+STAGES = ["core.linearize", "core.discretize", "core.prediction", "core.qp"]
 
 
 def readme_chain(label: str) -> list[str]:
-    """The modules of the README line ``<label>: `a → b → c` ``."""
-    text = README.read_text()
-    m = re.search(rf"^{re.escape(label)}:\s*`([^`]+)`", text, flags=re.M)
-    assert m, f"README has no line '{label}: `... → ...`'"
+    m = re.search(rf"^{re.escape(label)}:\s*`([^`]+)`", README.read_text(), flags=re.M)
+    assert m, f"README has no line '{label}: `... -> ...`'"
     return [s.strip() for s in m.group(1).split("→")]
 
 
-def traced_modules(call) -> list[str]:
-    """``vsa`` modules in the order their functions are first entered during ``call()``."""
-    order: list[str] = []
+def traced(call) -> tuple[list[str], set[str]]:
+    """The ``vsa`` modules in the order their functions are first entered, and their files."""
+    order, files = [], set()
 
     def hook(frame, event, arg):
-        if event == "call":
-            mod = frame.f_globals.get("__name__", "")
-            if mod.startswith("vsa.") and mod not in order:
+        mod = frame.f_globals.get("__name__", "")
+        if event == "call" and mod.startswith("vsa."):
+            if Path(frame.f_code.co_filename).is_file():       # not the code dataclasses generate
+                files.add(frame.f_code.co_filename)
+            if mod not in order:
                 order.append(mod)
 
     sys.setprofile(hook)
@@ -41,42 +42,27 @@ def traced_modules(call) -> list[str]:
         call()
     finally:
         sys.setprofile(None)
-    return [m.removeprefix("vsa.") for m in order]
+    return [m.removeprefix("vsa.") for m in order], files
 
 
-def _stage_order(traced: list[str], chain: list[str]) -> list[str]:
-    return [m for m in traced if m in chain]
-
-
-@pytest.mark.parametrize("backend, label", [("numpy", "SLMPC.control"),
-                                            ("compiled", "SLMPC.control, compiled")])
-def test_slmpc_control_runs_the_readme_chain(backend, label):
-    from vsa.codegen import available_backends
-    from vsa.slmpc import SLMPC
-
-    if backend != "numpy" and backend not in available_backends():
-        pytest.skip("no C compiler here")
+def test_slmpc_sample_runs_the_readme_chain_in_at_most_2500_lines():
     m = VSAModel()
     x0, u0 = m.initial_state()
-    mpc = SLMPC(m, backend=backend)
+    mpc = SLMPC(m)
     r = np.tile([-np.pi / 2 + 0.1, 0.0], (mpc.horizon, 1))
-    mpc.control(x0, u0, r)                       # first call outside the trace (imports)
-    chain = readme_chain(label)
-    stages = ["linearize", "discretize", "prediction", "codegen", "qp"]
-    traced = traced_modules(lambda: mpc.control(x0, u0, r))
-    assert _stage_order(traced, stages) == chain, traced
+    mpc.control(x0, u0, r)
+    order, files = traced(lambda: mpc.control(x0, u0, r))
+    assert [s for s in order if s in STAGES] == readme_chain("SLMPC.control"), order
+    files |= {vsa.__file__, sys.modules["vsa.core"].__file__}          # what a reader opens first
+    lines = sum(len(Path(f).read_text().splitlines()) for f in files)
+    assert lines <= 2500, (lines, sorted(files))
 
 
-def test_rti_control_runs_the_readme_chain():
-    pytest.importorskip("casadi")
-    from vsa.nmpc import NMPC
-
+def test_rti_sample_runs_the_readme_chain():
     m = VSAModel()
     x0, u0 = m.initial_state()
-    rti = NMPC(m, method="rti")
+    rti = RTI(m)
     r = np.tile([-np.pi / 2 + 0.1, 0.0], (rti.horizon, 1))
     rti.control(x0, u0, r)
-    chain = readme_chain("RTI.control")
-    stages = ["linearize", "discretize", "prediction", "codegen", "qp"]
-    traced = traced_modules(lambda: rti.control(x0, u0, r))
-    assert _stage_order(traced, stages) == chain, traced
+    order, _ = traced(lambda: rti.control(x0, u0, r))
+    assert [s for s in order if s in STAGES] == readme_chain("RTI.control"), order

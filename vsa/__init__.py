@@ -1,21 +1,23 @@
-"""vsa-slmpc: successive-linearization MPC of variable stiffness actuated robots.
+"""vsa-slmpc: successive-linearization MPC of variable stiffness actuated robots, a runnable reproduction.
 
-Book chapter: ``book/00_introduction.ipynb`` (the tour; every module has its own chapter in
-``book/``, named in the module's docstring).
-
-A runnable reproduction of Zhakatayev et al., *Successive Linearization Based Model
-Predictive Control of Variable Stiffness Actuated Robots*. The data flow one way:
-``params -> model -> linearize -> discretize -> prediction -> qp -> controller ->
-slmpc / rti / nmpc -> simulate -> metrics / plotting / experiment``.
-
-The top level exports the parameters and the model; import the rest from its module:
+Book chapter: ``book/00_introduction.ipynb``. The layers, each importing only those below it:
+``vsa.core`` (the method, chapters 1-7), ``vsa.fast`` (opt-in accelerators) and ``vsa.lab``
+(simulation, emulation, estimation), ``vsa.plotting``, and on top ``vsa.experiment``,
+``vsa.sweep`` and the command line ``vsa.cli``. The names below are the ones the chapters use most:
 
 >>> import vsa
->>> vsa.VSAModel().n_x
-7
+>>> model = vsa.VSAModel()
+>>> res = vsa.simulate(vsa.SLMPC(model), model, vsa.paper_reference(duration=0.1))
+>>> res.u.shape
+(11, 3)
 """
-from .model import SymbolicModel, VSAModel
-from .params import PAPER_CONSTRAINTS, Constraints, VSAParams
+from .core.model import VSAModel
+from .core.nmpc import NMPC
+from .core.params import Constraints, VSAParams
+from .core.rti import RTI
+from .core.slmpc import SLMPC
+from .lab.metrics import rmse_deg
+from .lab.reference import Reference, paper_reference
+from .lab.simulate import simulate
 
-__all__ = ["VSAParams", "Constraints", "PAPER_CONSTRAINTS", "VSAModel", "SymbolicModel"]
-__version__ = "0.1.0"
+__version__ = "0.2.0"

@@ -1,20 +1,14 @@
-"""Parallel, resumable sweeps of closed-loop runs (grids, Monte Carlo samples), local or on Dask.
+"""Sweeps of closed-loop runs (grids, Monte Carlo samples) in parallel processes or on Dask, cached.
 
-Book chapter: ``book/12_robustness.ipynb``. Command line: ``python -m vsa sweep CONFIG``.
+Book chapter: ``book/12_robustness.ipynb`` (``book/12a_sweep_machinery.ipynb``). Command line:
+``python -m vsa sweep FILE`` (an example: ``examples/sweep.yaml``).
 
-A *configuration* is a flat JSON-able dict describing one closed-loop run (controller,
-Ts, horizon, reference length, plant perturbation, emulation, state estimator, seeds), declared by
-:func:`config_schema` (JSON Schema): unknown keys, wrong types and out-of-range values
-are refused with one line naming the key. :func:`run_config` runs one and returns its
-measures; :func:`run_sweep` runs many in parallel with joblib (local processes by
-default, one BLAS thread per worker, or a Dask cluster given its scheduler address),
-caching each run's result on disk under a hash of its *normalized* configuration
-(:func:`normalize_config`: ``horizon: null`` and the horizon it stands for, ``20`` and
-``20.0``, give the same key), so an interrupted sweep resumes without recomputing. A run
-that fails is recorded as failed with its error, never lost; a corrupt cache entry is
-reported by its file name and recomputed. A sweep file (:func:`load_sweep_file`,
-:func:`sweep_file_schema`) is JSON or YAML; one that expands to more than
-:data:`MAX_RUNS` runs needs an explicit ``max_runs``.
+A *configuration* (:data:`DEFAULTS`) describes one closed-loop run; :func:`normalize_config` checks
+it, :func:`run_config` runs it into a *row*: the configuration, the measures and how they were
+computed (controller class, backend, fallback reason, settings, versions, commit, machine).
+:func:`run_sweep` runs many with joblib (at most one worker per core and per run) or on Dask,
+and keeps each successful row in the disk cache (:class:`vsa.fast.cache.Cache` ``"sweep"``, JSON)
+under :func:`config_key`; a row read back is marked ``cached``. ``VSA_NO_CACHE=1``: no cache.
 """
 from __future__ import annotations
 
@@ -25,857 +19,430 @@ import itertools
 import json
 import math
 import os
+import sys
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["DEFAULTS", "ESTIMATOR_DEFAULTS", "config_schema", "sweep_file_schema", "MAX_RUNS",
-           "SweepFileError", "normalize_config", "run_config", "run_sweep", "grid", "monte_carlo",
-           "config_key", "code_fingerprint", "load_sweep_file", "write_results"]
+from .core.checks import choice, flag, integer, nonnegative, positive, weights
+from .core.model import VSAModel
+from .core.params import VSAParams
+from .experiment import BACKENDS, CONTROLLERS, make_controller, provenance
+from .fast.cache import Cache, CacheError, env_flag
+from .lab.emulation import RIG_ENCODERS, Emulation
+from .lab.estimation import EKF, EKFSettings, quantization_variance
+from .lab.metrics import summarize
+from .lab.reference import paper_reference
+from .lab.simulate import simulate
 
 #: Defaults of a configuration (the paper's experiment with SLMPC).
 DEFAULTS = {
     "controller": "slmpc",       # a name of vsa.experiment.CONTROLLERS
+    "backend": "auto",           # of vsa.experiment.make_controller
+    "formulation": "dense",      # SLMPC's QP: "dense", "blocked" (BLOCKS growing blocks) or "structured"
     "Ts": 0.01,                  # s
     "horizon": None,             # steps; None: round(horizon_time / Ts)
     "horizon_time": 0.2,         # s
     "duration": 16.0,            # s of the reference
     "substeps_per_10ms": 2,      # RK4 steps of the plant per 10 ms
-    "perturb_seed": None,        # None: the nominal plant; else a seed for VSAParams.perturbed
-    "perturb_rel": 0.2,          # relative half-width of the parameter perturbation
-    "emulation": None,           # None or kwargs of vsa.emulation.Emulation ("rig" encoders allowed)
-    "estimator": None,           # None or {disturbance, delay_compensation, disturbance_std,
-                                 # disturbance_matrix}: an EKF between the encoders and the controller
-    "Q": None,                   # None: the controller's default weights
+    "perturb_seed": None,        # None: the nominal plant; else the seed of VSAParams.perturbed
+    "perturb_rel": 0.2,          # relative half-width of the perturbation
+    "emulation": None,           # None or fields of vsa.lab.emulation.Emulation (counts_per_rev "rig" allowed)
+    "estimator": None,           # None or fields of vsa.lab.estimation.EKFSettings, and delay_compensation
+    "Q": None,                   # None: the controller's weights
     "R": None,
-    "formulation": "auto",       # SLMPC's QP: "auto", "dense", "blocked" or "structured" (vsa.slmpc)
 }
 
-_VERSION = "2"   # bump when the meaning of a cached result changes
-
-#: Default largest number of runs a sweep file may expand to (``max_runs`` raises it).
-MAX_RUNS = 10_000
-
-
-def _emulation_keys() -> list[str]:
-    from .emulation import Emulation
-    return [f.name for f in dataclasses.fields(Emulation)]
-
-
-def _formulations() -> tuple[str, ...]:
-    from .slmpc import FORMULATIONS
-    return tuple(FORMULATIONS)
-
-
-def _controller_names() -> list[str]:
-    from .experiment import CONTROLLERS
-    return list(CONTROLLERS)
-
-
-#: Defaults of a configuration's ``estimator`` (an :class:`vsa.estimation.EKF`, see :func:`run_config`).
-ESTIMATOR_DEFAULTS = {
-    "disturbance": None,          # None, "input" (link torque, offset-free) or "output" (link-angle offset)
-    "delay_compensation": True,   # predict the estimate over the emulation's delay (if it has one)
-    "disturbance_std": None,      # None: the EKF's default random walk; a number or one per disturbance
-    "disturbance_matrix": None,   # None: the EKF's default; rows x columns (n_x rows for "input")
-}
-
-_NUM = {"type": "number"}
-_SEED = {"type": "integer", "minimum": 0, "maximum": 2**63 - 1}
-
-
-def _config_properties() -> dict:
-    return {
-        "controller": {"type": "string", "enum": _controller_names()},
-        "Ts": {**_NUM, "exclusiveMinimum": 0, "maximum": 1.0},
-        "horizon": {"type": ["integer", "null"], "minimum": 2, "maximum": 1000},
-        "horizon_time": {**_NUM, "exclusiveMinimum": 0, "maximum": 100.0},
-        "duration": {**_NUM, "exclusiveMinimum": 0, "maximum": 1e6},
-        "substeps_per_10ms": {"type": "integer", "minimum": 1, "maximum": 1000},
-        "perturb_seed": {"type": ["integer", "null"], "minimum": 0, "maximum": 2**63 - 1},
-        "perturb_rel": {**_NUM, "minimum": 0, "exclusiveMaximum": 1},
-        "emulation": {"type": ["object", "null"],
-                      "propertyNames": {"enum": _emulation_keys()}},
-        "estimator": {"type": ["object", "null"], "additionalProperties": False,
-                      "properties": {
-                          "disturbance": {"enum": [None, "input", "output"]},
-                          "delay_compensation": {"type": "boolean"},
-                          "disturbance_std": {"type": ["number", "array", "null"], "minimum": 0,
-                                              "minItems": 1, "items": {**_NUM, "minimum": 0}},
-                          "disturbance_matrix": {"type": ["array", "null"], "minItems": 1,
-                                                 "items": {"type": "array", "minItems": 1,
-                                                           "items": _NUM}}}},
-        "Q": {"type": ["array", "null"], "minItems": 2, "maxItems": 2,
-              "items": {**_NUM, "minimum": 0}},
-        "R": {"type": ["array", "null"], "minItems": 3, "maxItems": 3,
-              "items": {**_NUM, "exclusiveMinimum": 0}},
-        "formulation": {"type": "string", "enum": list(_formulations())},
-    }
-
-
-@functools.cache
-def config_schema() -> dict:
-    """The JSON Schema (draft 2020-12) of one configuration (see :data:`DEFAULTS`).
-
-    Built on first use: it lists the controllers of :data:`vsa.experiment.CONTROLLERS`,
-    the options of :class:`vsa.emulation.Emulation` and those of the estimator
-    (:data:`ESTIMATOR_DEFAULTS`). Do not modify the returned dict.
-
-    Returns
-    -------
-    dict
-
-    Examples
-    --------
-    >>> sorted(config_schema()["properties"]) == sorted(DEFAULTS)
-    True
-    """
-    return {"$schema": "https://json-schema.org/draft/2020-12/schema",
-            "title": "vsa.sweep configuration", "type": "object",
-            "additionalProperties": False, "properties": _config_properties()}
-
-
-@functools.cache
-def sweep_file_schema() -> dict:
-    """The JSON Schema of a sweep file.
-
-    Keys: ``base`` (a configuration), ``grid`` (``{key: [values]}``, each value checked
-    like the key in :func:`config_schema`), ``monte_carlo`` (``{n, seed}``), ``out``,
-    ``cache_dir``, ``n_jobs``, ``scheduler``, ``max_runs``. Do not modify the returned dict.
-
-    Returns
-    -------
-    dict
-
-    Examples
-    --------
-    >>> sorted(sweep_file_schema()["properties"])[:3]
-    ['base', 'cache_dir', 'grid']
-    """
-    props = _config_properties()
-    return {
-        "$schema": "https://json-schema.org/draft/2020-12/schema",
-        "title": "vsa.sweep file", "type": "object", "additionalProperties": False,
-        "properties": {
-            "base": {"type": "object", "additionalProperties": False, "properties": props},
-            "grid": {"type": ["object", "null"], "additionalProperties": False,
-                     "properties": {k: {"type": "array", "minItems": 1, "items": v}
-                                    for k, v in props.items()}},
-            "monte_carlo": {"type": ["object", "null"], "additionalProperties": False,
-                            "properties": {"n": {"type": "integer", "minimum": 1},
-                                           "seed": _SEED}},
-            "out": {"type": "string", "minLength": 1},
-            "cache_dir": {"type": ["string", "null"], "minLength": 1},
-            "n_jobs": {"type": "integer", "not": {"const": 0}},
-            "scheduler": {"type": ["string", "null"], "minLength": 1},
-            "max_runs": {"type": "integer", "minimum": 1},
-        },
-    }
+FORMULATIONS = ("dense", "blocked", "structured")  # SLMPC's QPs: dense, move blocking, stage-wise (HPIPM)
+BLOCKS = 10             # growing blocks of formulation="blocked" (at most the horizon)
+MAX_RUNS = 10_000       # runs a sweep file may expand to without its own max_runs
+FILE_KEYS = ("base", "grid", "monte_carlo", "out", "cache", "n_jobs", "scheduler", "max_runs")
+_VERSION = "3"          # of the cached rows' format and meaning
 
 
 class SweepFileError(ValueError):
-    """A sweep file or configuration that cannot be used; one line naming the file and the key.
-
-    Parameters
-    ----------
-    where : str
-        The file (or ``"config"``/``"configs[3]"``).
-    key : str
-        Dotted path of the key (``"base.horizon"``, ``"grid.Ts[1]"``), or ``""``.
-    message : str
-        What is wrong.
-    """
-
-    def __init__(self, where: str, key: str, message: str) -> None:
-        super().__init__(f"{where}: {key}: {message}" if key else f"{where}: {message}")
-        self.where, self.key, self.message = where, key, message
+    """A sweep file or configuration that cannot be used: one line naming the file (or ``config``) and the key."""
 
 
-def _dotted(path) -> str:
-    out = ""
-    for p in path:
-        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
-    return out
+def _optional(check):
+    return lambda v, name, *args: None if v is None else check(v, name, *args)
 
 
-def _schema_message(err) -> tuple[str, str]:
-    """(key, message) of a jsonschema error, in words a user of the file understands."""
-    key = _dotted(err.absolute_path)
-    v = err.validator
-    if v == "additionalProperties":
-        known = sorted(err.schema.get("properties", {}))
-        extra = sorted(set(err.instance) - set(known))
-        where = f"{key}." if key else ""
-        return (f"{where}{extra[0]}" if extra else key,
-                f"unknown key{'s' if len(extra) > 1 else ''} {', '.join(map(repr, extra))}; "
-                f"known: {', '.join(known)}")
-    if v == "propertyNames" or "propertyNames" in err.absolute_schema_path:
-        known = err.validator_value if v == "enum" else err.validator_value.get("enum", [])
-        return key, f"unknown key {err.instance!r}; known: {', '.join(known)}"
-    if v == "enum" and "controller" in map(str, err.absolute_path):
-        return key, f"unknown controller {err.instance!r}; choose from {', '.join(err.validator_value)}"
-    if v == "type" and "array" in np.atleast_1d(err.validator_value) and len(err.absolute_path) == 2 \
-            and err.absolute_path[0] == "grid":
-        return key, f"must be a list of values, got {err.instance!r}"
-    msg = err.message
-    if v == "type" and isinstance(err.instance, str):
-        try:
-            float(err.instance)
-            msg += " (a number in quotes; in YAML write 1e-2 as 1.0e-2)"
-        except ValueError:
-            pass
-    if v == "type" and err.instance is None and not key:
-        msg = "the file holds null, not a mapping of keys"
-    return key, msg
+def _mapping(v, name: str, known: Iterable[str] | None = None) -> dict:
+    """``v`` if it is a dict (of the keys ``known`` only); the messages leave the naming to the caller."""
+    if not isinstance(v, dict):
+        raise ValueError(f"must be a mapping or null, got {v!r}")
+    unknown = sorted(set(v) - set(v if known is None else known))
+    if unknown:
+        raise ValueError(f"unknown key {unknown[0]!r}; known: {', '.join(known)}")
+    return v
 
 
-def _validate(doc, schema: dict, where: str) -> None:
-    import jsonschema
-
-    validator = jsonschema.Draft202012Validator(schema)
-    err = jsonschema.exceptions.best_match(validator.iter_errors(doc))
-    if err is not None:
-        key, msg = _schema_message(err)
-        raise SweepFileError(where, key, msg)
+def _emulation(v, name: str) -> dict:
+    """The emulation's fields, all of them (``"rig"`` counts written out)."""
+    v = dict(_mapping(v, name, [f.name for f in dataclasses.fields(Emulation)]))
+    if v.get("counts_per_rev") == "rig":
+        v["counts_per_rev"] = dict(RIG_ENCODERS)
+    return dataclasses.asdict(Emulation(**v))
 
 
-def normalize_config(config: dict, where: str = "config") -> dict:
-    """The full configuration (defaults filled in), validated by :func:`config_schema` and normalized.
+def _estimator(v, name: str) -> dict:
+    """The estimator's fields as given (sorted), with ``delay_compensation`` (default True)."""
+    fields = [f.name for f in dataclasses.fields(EKFSettings) if f.name != "counts_per_rev"]
+    v = {"delay_compensation": True, **_mapping(v, name, [*fields, "disturbance_matrix", "delay_compensation"])}
+    flag(v["delay_compensation"], f"{name}.delay_compensation")
+    if v.get("disturbance_matrix") is not None and np.ndim(v["disturbance_matrix"]) != 2:
+        raise ValueError(f"{name}.disturbance_matrix must be a list of rows, got {v['disturbance_matrix']!r}")
+    EKFSettings(**_ekf_fields(v))                 # its own checks, naming the field
+    return dict(sorted(v.items()))
 
-    Integers given as floats (``20.0``) become ints, numbers become floats, ``Q``/``R``
-    lists of floats, ``horizon: None`` the horizon it stands for (``round(horizon_time /
-    Ts)``), the emulation's options are checked by building it, and an ``estimator`` gets
-    every key of :data:`ESTIMATOR_DEFAULTS` (``{}`` and the defaults written out are the
-    same) and is checked by building its EKF.
 
-    Parameters
-    ----------
-    config : dict
-        A configuration (see :data:`DEFAULTS`).
-    where : str
-        Where it comes from, for the message (a file name, ``"configs[3]"``).
+def _ekf_fields(est: dict) -> dict:
+    """The :class:`~vsa.lab.estimation.EKFSettings` fields of a configuration's estimator (lists as tuples)."""
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in est.items()
+            if k not in ("delay_compensation", "disturbance_matrix")}
 
-    Returns
-    -------
-    dict
-        Every key of :data:`DEFAULTS`.
 
-    Raises
-    ------
-    SweepFileError
-        One line naming ``where`` and the key.
+def _text(v, name: str) -> str:
+    if not isinstance(v, str) or not v.strip():
+        raise ValueError(f"{name} must be a non-empty string, got {v!r}")
+    return v
+
+
+def _fraction(v, name: str) -> float:
+    if nonnegative(v, name) < 1:
+        return float(v)
+    raise ValueError(f"{name} must be < 1, got {v!r}")
+
+
+def _jobs(v, name: str) -> int:
+    if integer(v, name, -2**31) == 0:
+        raise ValueError(f"{name} must be a non-zero number of workers (< 0: one per core), got 0")
+    return v
+
+
+#: The run options of a sweep file and their checks.
+_OPTIONS = {"out": _text, "cache": flag, "n_jobs": _jobs, "scheduler": _optional(_text), "max_runs": integer}
+
+_CHECKS = {
+    "controller": lambda v, n: choice(v, tuple(CONTROLLERS), n),
+    "backend": lambda v, n: choice(v, BACKENDS, n),
+    "formulation": lambda v, n: choice(v, FORMULATIONS, n),
+    "Ts": lambda v, n: positive(v, n, "s"),
+    "horizon": _optional(lambda v, n: integer(v, n, 2)),
+    "horizon_time": lambda v, n: positive(v, n, "s"),
+    "duration": lambda v, n: positive(v, n, "s"),
+    "substeps_per_10ms": integer,
+    "perturb_seed": _optional(lambda v, n: integer(v, n, 0)),
+    "perturb_rel": _fraction,
+    "emulation": _optional(_emulation),
+    "estimator": _optional(_estimator),
+    "Q": _optional(lambda v, n: list(weights(v, 2, n, strict=False))),
+    "R": _optional(lambda v, n: list(weights(v, 3, n, strict=True))),
+}
+
+
+def normalize_config(config: dict, where: str = "config", names: dict | None = None) -> dict:
+    """The full configuration (every key of :data:`DEFAULTS`), checked, in canonical types (``horizon`` resolved).
+
+    A bad value is a :class:`SweepFileError` naming ``where`` and the key (``names``: a key's place in
+    a file, e.g. ``"grid.Ts"``).
 
     Examples
     --------
-    >>> normalize_config({"horizon": 20.0})["horizon"], normalize_config({})["horizon"]
-    (20, 20)
-    >>> normalize_config({"horizon": 0})
-    Traceback (most recent call last):
-    ...
-    vsa.sweep.SweepFileError: config: horizon: 0 is less than the minimum of 2
+    >>> normalize_config({"Ts": 0.02})["horizon"]
+    10
     """
+    names = names or {}
+
+    def bad(key: str, msg: str) -> SweepFileError:
+        return SweepFileError(f"{where}: {names.get(key, key)}: {' '.join(msg.split())}")
+
     if not isinstance(config, dict):
-        raise SweepFileError(where, "", f"a configuration must be a mapping, got {config!r}")
-    _validate(config, config_schema(), where)
+        raise SweepFileError(f"{where}: a configuration must be a mapping, got {config!r}")
+    unknown = sorted(set(config) - set(DEFAULTS))
+    if unknown:
+        raise bad(unknown[0], f"unknown key; known: {', '.join(DEFAULTS)}")
     cfg = {**DEFAULTS, **config}
-    for k in ("Ts", "horizon_time", "duration", "perturb_rel"):
-        cfg[k] = float(cfg[k])
-    for k in ("horizon", "substeps_per_10ms", "perturb_seed"):
-        if cfg[k] is not None:
-            cfg[k] = int(cfg[k])
-    for k in ("Q", "R"):
-        if cfg[k] is not None:
-            cfg[k] = [float(v) for v in cfg[k]]
-    if cfg["formulation"] != "auto" and cfg["controller"] != "slmpc":
-        raise SweepFileError(where, "formulation", f"{cfg['formulation']!r} is an option of the SLMPC "
-                             f"controller only, not of {cfg['controller']!r} (leave it 'auto')")
+    for key, check in _CHECKS.items():
+        try:
+            cfg[key] = check(cfg[key], key)
+        except (TypeError, ValueError) as exc:
+            raise bad(key, str(exc)) from None
+    if cfg["formulation"] != "dense" and cfg["controller"] != "slmpc":
+        raise bad("formulation", f"{cfg['formulation']!r} is a QP of SLMPC only, not of {cfg['controller']!r}")
+    if cfg["controller"] == "nmpc" and cfg["backend"] == "compiled":
+        raise bad("backend", "the NMPC (IPOPT) has no compiled variant")
     if cfg["horizon"] is None:
-        h = int(round(cfg["horizon_time"] / cfg["Ts"]))
-        if h < 2:
-            raise SweepFileError(where, "horizon_time", f"{cfg['horizon_time']:g} s at Ts = {cfg['Ts']:g} s "
-                                 f"is a horizon of {h} steps; at least 2 are needed")
-        cfg["horizon"] = h
-    if cfg["duration"] < 2 * cfg["Ts"]:
-        raise SweepFileError(where, "duration", f"{cfg['duration']:g} s is shorter than two samples "
-                             f"(Ts = {cfg['Ts']:g} s)")
-    if cfg["emulation"] is not None:
-        emu = dict(sorted(cfg["emulation"].items()))
-        try:
-            _make_emulation(emu)
-        except (TypeError, ValueError) as exc:
-            raise SweepFileError(where, "emulation", " ".join(str(exc).split())) from None
-        cfg["emulation"] = emu
-    if cfg["estimator"] is not None:
-        est = {**ESTIMATOR_DEFAULTS, **cfg["estimator"]}
-        std = est["disturbance_std"]
-        if std is not None:
-            est["disturbance_std"] = float(std) if not isinstance(std, list) else [float(v) for v in std]
-        if est["disturbance_matrix"] is not None:
-            est["disturbance_matrix"] = [[float(v) for v in row] for row in est["disturbance_matrix"]]
-        est = dict(sorted(est.items()))
-        if est["disturbance"] is None and est["disturbance_std"] is not None:
-            raise SweepFileError(where, "estimator.disturbance_std", "needs a disturbance "
-                                 "('input' or 'output'); without one the filter has no disturbance state")
-        try:
-            _check_estimator(json.dumps(est, sort_keys=True),
-                             json.dumps(_sensor_view(cfg["emulation"]), sort_keys=True), cfg["Ts"])
-        except (TypeError, ValueError) as exc:
-            msg = " ".join(str(exc).split())
-            first = msg.split(" ", 1)[0].rstrip(":")
-            key = f"estimator.{first}" if first in ESTIMATOR_DEFAULTS else "estimator"
-            raise SweepFileError(where, key, msg) from None
-        cfg["estimator"] = est
+        cfg["horizon"] = int(round(cfg["horizon_time"] / cfg["Ts"]))
+        if cfg["horizon"] < 2:
+            raise bad("horizon_time", f"{cfg['horizon_time']:g} s at Ts = {cfg['Ts']:g} s is a horizon of "
+                                      f"{cfg['horizon']} steps; at least 2 are needed")
+    if cfg["duration"] < cfg["Ts"]:
+        raise bad("duration", f"{cfg['duration']:g} s is shorter than one sample (Ts = {cfg['Ts']:g} s)")
     return cfg
 
 
-def _sensor_view(emu: dict | None) -> dict:
-    """What of the emulation the estimator depends on: the encoder counts and the noise."""
-    from .emulation import RIG_ENCODERS
-
-    counts = (emu or {}).get("counts_per_rev")
-    return {"counts_per_rev": dict(RIG_ENCODERS) if counts == "rig" else counts,
-            "noise_std": float((emu or {}).get("noise_std", 0.0))}
-
-
-def _make_estimator(est: dict, emu: dict | None, model, Ts: float):
-    """The EKF of a configuration's ``estimator`` for the readings of its ``emulation``.
-
-    Its measurement model is the sensor's: the emulation's encoder counts (floor
-    quantization) and noise; an encoder the emulation reads exactly (no counts, no noise)
-    is given the variance of one count of :data:`vsa.emulation.RIG_ENCODERS` (the filter
-    needs a measurement variance > 0).
-    """
-    from .emulation import RIG_ENCODERS
-    from .estimation import EKF, quantization_variance
-
-    sv = _sensor_view(emu)
-    counts = dict(sv["counts_per_rev"] or {})
-    names = [e.name for e in model.encoders]
-    noise = np.full(len(names), sv["noise_std"])
-    if sv["noise_std"] == 0.0:
-        for i, n in enumerate(names):
-            if n not in counts and n in RIG_ENCODERS:
-                noise[i] = np.sqrt(quantization_variance(RIG_ENCODERS[n]))
-    kw = {k: est[k] for k in ("disturbance_std", "disturbance_matrix") if est[k] is not None}
-    return EKF(model, Ts, disturbance=est["disturbance"], counts_per_rev=counts,
-               noise_std=noise, **kw)
-
-
-@functools.lru_cache(maxsize=64)
-def _check_estimator(est_json: str, sensor_json: str, Ts: float) -> None:
-    """Build the estimator once to check its options (cached: a Monte Carlo repeats them)."""
-    from .model import VSAModel
-
-    sv = json.loads(sensor_json)
-    _make_estimator(json.loads(est_json), {k: v for k, v in sv.items() if v is not None},
-                    VSAModel(), Ts)
-
-
-def _make_emulation(ek: dict):
-    from .emulation import RIG_ENCODERS, Emulation
-
-    ek = dict(ek)
-    if ek.get("counts_per_rev") == "rig":
-        ek["counts_per_rev"] = RIG_ENCODERS
-    return Emulation(**ek)
-
-
-def _key_view(cfg: dict) -> dict:
-    """What a run's result depends on: the horizon resolved, no unused options."""
-    view = dict(cfg)
-    view.pop("horizon_time", None)          # folded into horizon
-    if view["perturb_seed"] is None:
-        view.pop("perturb_rel", None)       # unused on the nominal plant
-    emu = view.get("emulation") or {}
-    if view.get("estimator") is not None and emu.get("delay") in (None, 0, 0.0):
-        view["estimator"] = {k: v for k, v in view["estimator"].items() if k != "delay_compensation"}
-    return view
-
-
+@functools.cache
 def code_fingerprint() -> str:
-    """Hash of the package's source files: a cached result is only valid for the same code.
-
-    Returns
-    -------
-    str
-        12 hex digits.
-    """
-    global _FINGERPRINT
-    if _FINGERPRINT is None:
-        h = hashlib.sha256()
-        root = Path(__file__).parent
-        for p in sorted(root.rglob("*.py")):
-            h.update(p.relative_to(root).as_posix().encode())
-            h.update(p.read_bytes())
-        _FINGERPRINT = h.hexdigest()[:12]
-    return _FINGERPRINT
-
-
-_FINGERPRINT: str | None = None
-
-
-def _check_keys(config, where: str) -> None:
-    if not isinstance(config, dict):
-        raise SweepFileError(where, "", f"a configuration must be a mapping, got {config!r}")
-    unknown = sorted(set(config) - set(DEFAULTS))
-    if unknown:
-        raise SweepFileError(where, unknown[0], f"unknown keys {unknown}; known: {sorted(DEFAULTS)}")
+    """SHA-256 (16 hex digits) of the package's source files but the figures': a row is valid for that code only."""
+    h = hashlib.sha256()
+    root = Path(__file__).parent
+    for p in sorted(q for q in root.rglob("*.py") if "plotting" not in q.parts):
+        h.update(p.relative_to(root).as_posix().encode() + b"\0" + p.read_bytes())
+    return h.hexdigest()[:16]
 
 
 def config_key(config: dict) -> str:
-    """Hash of the normalized configuration (:func:`normalize_config`) and of the package's code.
+    """The cache key of a run: its normalized configuration, the code (:func:`code_fingerprint`), the versions, the CPU.
 
-    The name of the run's cache file: a change of the configuration or of the code gives
-    a new key, so no stale result is ever returned; equivalent configurations
-    (``horizon: None`` and the horizon it stands for, ``20`` and ``20.0``, an unused
-    ``perturb_rel``) give the same key.
-
-    Parameters
-    ----------
-    config : dict
-        A configuration.
-
-    Returns
-    -------
-    str
-        20 hex digits.
+    Equivalent configurations share it (``horizon: None`` and the horizon it stands for, an unused ``perturb_rel``).
 
     Examples
     --------
-    >>> config_key({"horizon": None}) == config_key({"horizon": 20.0}) == config_key({"horizon": 20})
+    >>> config_key({}) == config_key({"horizon": 20}) != config_key({"horizon": 21})
     True
     """
-    view = _key_view(normalize_config(config))
-    text = json.dumps({"v": _VERSION, "code": code_fingerprint(), **view}, sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()[:20]
+    view = normalize_config(config)
+    view.pop("horizon_time")                      # folded into horizon
+    if view["perturb_seed"] is None:
+        view.pop("perturb_rel")                   # unused on the nominal plant
+    env = provenance()
+    text = json.dumps({"v": _VERSION, "code": code_fingerprint(), "vsa": env["vsa"], "versions": env["versions"],
+                       "machine": env["machine"], **view}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 
-def _row_of(cfg: dict) -> dict:
-    return {k: (json.dumps(v, sort_keys=True) if isinstance(v, (dict, list, tuple)) else v)
-            for k, v in cfg.items()}
+def _controller(cfg: dict, model):
+    over = {"Ts": cfg["Ts"], "horizon": cfg["horizon"]} | {k: tuple(cfg[k]) for k in ("Q", "R") if cfg[k]}
+    if cfg["formulation"] == "structured":
+        from .fast.structured import StructuredSLMPC
+        return StructuredSLMPC(model, **over)
+    if cfg["formulation"] == "blocked":
+        over["blocks"] = min(BLOCKS, cfg["horizon"])
+    return make_controller(cfg["controller"], model, cfg["backend"], **over)
+
+
+def _ekf(est: dict, emu, model, Ts: float):
+    """The EKF of a configuration for its emulation's readings (counts, noise); without noise, an encoder
+    read exactly gets the variance of one count of :data:`~vsa.lab.emulation.RIG_ENCODERS`."""
+    counts = emu.counts_per_rev if emu is not None else None
+    noise = emu.noise_std if emu is not None else 0.0
+    if noise == 0.0:
+        noise = tuple(0.0 if e.name in (counts or {}) else float(np.sqrt(quantization_variance(RIG_ENCODERS[e.name])))
+                      for e in model.encoders)
+    return EKF(model, Ts, disturbance_matrix=est.get("disturbance_matrix"),
+               **{"counts_per_rev": counts, "noise_std": noise, **_ekf_fields(est)})
 
 
 def run_config(config: dict) -> dict:
-    """Run one closed loop described by ``config`` and return its measures.
+    """Run the closed loop of one configuration (:data:`DEFAULTS`) and return its row.
 
-    Parameters
-    ----------
-    config : dict
-        A configuration (see :data:`DEFAULTS`). Unknown keys raise ``ValueError``; a
-        value the schema refuses gives a failed row whose error names the key.
-
-    Returns
-    -------
-    dict
-        The configuration, plus ``rmse_deg``, ``time_ms_*`` (mean/median/p95/max),
-        ``violation_<name>``, ``tv_<input>``, ``frac_relaxed``, ``rt_fraction`` (worst-case
-        time over Ts), ``failed`` and ``error``; with an ``estimator``, also
-        ``est_rms_<state>`` (RMS of the estimate's error). Never raises for a failed run.
-
-    Notes
-    -----
-    An ``estimator`` is an :class:`vsa.estimation.EKF` of the controller's model at the
-    configuration's ``Ts`` (``disturbance``, ``disturbance_std``, ``disturbance_matrix`` as
-    given), whose measurement model is the emulation's: its encoder counts (``"rig"``:
-    :data:`vsa.emulation.RIG_ENCODERS`) and noise; an encoder read exactly gets the
-    variance of one count of ``RIG_ENCODERS``. It gets the encoder readings, the controller
-    its estimate (:func:`vsa.simulate.simulate`, ``estimator=``), with
-    ``delay_compensation`` when the emulation has a delay.
+    The row: the configuration (mappings as JSON), ``rmse_deg``, ``time_ms_*`` (mean, median, p95,
+    p99, max), ``violation_<name>``, ``tv_<input>``, ``frac_relaxed``, ``rt_fraction`` (worst time
+    over Ts), ``failed``, ``error``, with an estimator ``est_rms_<state>``, and the provenance:
+    ``controller_class``, ``backend_used``, ``fallback_reason``, ``settings`` (JSON), versions, commit,
+    machine. A bad configuration is a :class:`SweepFileError`; a failed run a row with ``failed``.
     """
-    from threadpoolctl import threadpool_limits
-
-    from .experiment import make_controller
-    from .metrics import summarize
-    from .model import VSAModel
-    from .params import VSAParams
-    from .reference import paper_reference
-    from .simulate import simulate
-
-    _check_keys(config, "config")
+    cfg = normalize_config(config)
+    row = {k: json.dumps(v, sort_keys=True) if isinstance(v, (dict, list)) else v for k, v in cfg.items()}
+    env, git = provenance(), provenance()["git"] or {}
+    row |= {"vsa_version": env["vsa"], "git_commit": git.get("commit"), "git_dirty": git.get("dirty"),
+            "machine": f"{env['machine']['cpu']}, {env['machine']['cores']} cores", "python": env["machine"]["python"],
+            **{f"version_{k}": v for k, v in env["versions"].items()}}
+    Ts = cfg["Ts"]
     try:
-        cfg = normalize_config(config)
-    except SweepFileError as exc:
-        row = _row_of({**DEFAULTS, **config})
-        row.update(failed=True, error=f"invalid configuration: {exc}", rmse_deg=float("nan"))
-        return row
-    row = _row_of(cfg)
-    try:
-        Ts = cfg["Ts"]
-        model = VSAModel()
-        plant = model
+        model = plant = VSAModel()
         if cfg["perturb_seed"] is not None:
-            rng = np.random.default_rng(cfg["perturb_seed"])
-            plant = VSAModel(VSAParams().perturbed(rng, cfg["perturb_rel"]))
-        weights = {k: tuple(cfg[k]) for k in ("Q", "R") if cfg[k] is not None}
-        if cfg["controller"] == "slmpc":
-            weights["formulation"] = cfg["formulation"]
-        ctrl = make_controller(cfg["controller"], model, Ts=Ts, horizon=cfg["horizon"], **weights)
-        emu = _make_emulation(cfg["emulation"]) if cfg["emulation"] else None
+            plant = VSAModel(VSAParams().perturbed(np.random.default_rng(cfg["perturb_seed"]), cfg["perturb_rel"]))
+        ctrl = _controller(cfg, model)
+        row |= {"controller_class": type(ctrl).__name__, "backend_used": ctrl.backend,
+                "fallback_reason": ctrl.fallback_reason,
+                "settings": json.dumps(dataclasses.asdict(ctrl.settings), sort_keys=True, default=str)}
+        emu = Emulation(**cfg["emulation"]) if cfg["emulation"] else None
         est = cfg["estimator"]
-        ekf = _make_estimator(est, cfg["emulation"], model, Ts) if est is not None else None
-        ref = paper_reference(Ts=Ts, duration=cfg["duration"])
-        substeps = max(1, int(round(cfg["substeps_per_10ms"] * Ts / 0.01)))
-        with threadpool_limits(1):
-            res = simulate(ctrl, plant, ref, substeps=substeps, warmup=3, progress=False,
-                           emulation=emu, estimator=ekf,
-                           delay_compensation=bool(est is not None and est["delay_compensation"]))
+        res = simulate(ctrl, plant, paper_reference(Ts, cfg["duration"]),
+                       substeps=max(1, round(cfg["substeps_per_10ms"] * Ts / 0.01)), warmup=3, progress=False,
+                       emulation=emu, estimator=None if est is None else _ekf(est, emu, model, Ts),
+                       delay_compensation=bool(est and est["delay_compensation"]))
         s = summarize(res, plant)
-        row.update(rmse_deg=s["rmse_deg"], failed=False, error="",
-                   frac_relaxed=float(np.mean(res.status != "optimal")),
-                   rt_fraction=float(np.max(res.compute_time) / Ts))
-        row.update({f"time_ms_{k}": v for k, v in s["time_ms"].items()})
-        row["time_ms_p99"] = float(1e3 * np.percentile(res.compute_time, 99))
-        row.update({f"violation_{k}": v for k, v in s["violation"].items()})
-        row.update({f"tv_{k}": v for k, v in s["total_variation"].items()})
+        row |= {"rmse_deg": s["rmse_deg"], "failed": not math.isfinite(s["rmse_deg"]),
+                "error": "" if math.isfinite(s["rmse_deg"]) else "non-finite RMSE",
+                "frac_relaxed": float(np.mean(res.status != "optimal")),
+                "rt_fraction": float(np.max(res.compute_time) / Ts)}
+        row |= {f"{p}_{k}": v for p, d in (("time_ms", s["time_ms"]), ("violation", s["violation"]),
+                                         ("tv", s["total_variation"])) for k, v in d.items()}
         if res.x_est is not None:
             rms = np.sqrt(np.mean((res.x_est - res.x) ** 2, axis=0))
-            row.update({f"est_rms_{n}": float(v) for n, v in zip(model.state_names, rms)})
-        if not np.isfinite(row["rmse_deg"]):
-            row.update(failed=True, error="non-finite RMSE")
-    except Exception as exc:  # a failed run is data, not a crash of the sweep
-        row.update(failed=True, error=f"{type(exc).__name__}: {' '.join(str(exc).split())}",
-                   rmse_deg=float("nan"))
+            row |= {f"est_rms_{n}": float(v) for n, v in zip(model.state_names, rms)}
+    except Exception as exc:      # a failed run is data, not a crash of the sweep
+        row |= {"failed": True, "error": f"{type(exc).__name__}: {' '.join(str(exc).split())}",
+                "rmse_deg": float("nan")}
     return row
 
 
-#: Keys every cached (successful) row has besides the configuration's.
-_ROW_KEYS = ("rmse_deg", "failed", "error", "frac_relaxed", "rt_fraction", "time_ms_mean")
+def workers(n_jobs: int, n_tasks: int) -> int:
+    """Worker processes for ``n_tasks`` runs: ``n_jobs`` (< 0: one per core), at most one per core and per run."""
+    cores = os.cpu_count() or 1
+    return max(1, min(cores if n_jobs < 0 else n_jobs, n_tasks, cores))
 
 
-def _cache_problem(row, cfg: dict) -> str | None:
-    """Why a cached row cannot be used, or None."""
-    if not isinstance(row, dict):
-        return f"holds {type(row).__name__}, not a result row"
-    missing = [k for k in (*_ROW_KEYS, *DEFAULTS) if k not in row]
-    if missing:
-        return f"missing {', '.join(missing[:4])}{' ...' if len(missing) > 4 else ''}"
-    if row["failed"] is not False:
-        return "holds a failed run"
-    r = row["rmse_deg"]
-    if isinstance(r, bool) or not isinstance(r, (int, float)) or not math.isfinite(r):
-        return f"rmse_deg is {r!r}"
-    expect = _row_of(cfg)
-    wrong = [k for k in DEFAULTS if row[k] != expect[k]]
-    if wrong:
-        return f"belongs to another configuration ({', '.join(wrong)})"
-    return None
-
-
-def _cached_run(config: dict, cache_dir: str | None) -> tuple[dict, str | None]:
-    """``(row, note)``: the cached or computed row, and a note on a corrupt cache entry."""
-    if cache_dir is None:
-        return run_config(config), None
-    try:
-        cfg = normalize_config(config)
-    except SweepFileError:
-        return run_config(config), None           # a failed row naming the key
-    path = Path(cache_dir) / f"{config_key(cfg)}.json"
-    note = None
-    if path.exists():
-        try:
-            row = json.loads(path.read_text())
-            problem = _cache_problem(row, cfg)
-        except (OSError, UnicodeDecodeError, ValueError) as exc:
-            problem = f"unreadable: {type(exc).__name__}: {' '.join(str(exc).split())}"
-        if problem is None:
-            return row, None
-        note = f"cache entry {path} is corrupt ({problem}); recomputed"
-    row = run_config(cfg)
-    if not row.get("failed"):      # a failure is reported in the table but retried next time
-        from .io import write_text_atomic
-        write_text_atomic(path, json.dumps(row, default=float))
-    return row, note
-
-
-def _shutdown_loky() -> None:
-    """Stop joblib's reusable loky workers now (they would idle for minutes otherwise)."""
-    try:
-        from joblib.externals.loky import reusable_executor
-    except ImportError:  # pragma: no cover
-        return
-    ex = getattr(reusable_executor, "_executor", None)
-    if ex is not None:
-        try:
-            ex.shutdown(wait=True, kill_workers=True)
-        except Exception:  # pragma: no cover - best effort at exit
-            pass
-
-
-def run_sweep(configs: Sequence[dict], cache_dir: str | os.PathLike | None = ".cache/sweep",
-              n_jobs: int = -1, scheduler: str | None = None, progress: bool | None = None):
-    """Run many configurations in parallel and return a tidy table (one row per run).
-
-    Parameters
-    ----------
-    configs : sequence of dict
-        See :data:`DEFAULTS` (unknown keys raise ``ValueError`` before anything runs; a
-        value out of range gives a failed row naming the key).
-    cache_dir : path or None
-        Folder of the per-run cache (``<hash>.json``); ``None`` disables caching. A
-        corrupt entry is recomputed and named in ``df.attrs["notes"]``.
-    n_jobs : int
-        Worker processes (joblib; -1: one per core). The workers are stopped when the
-        sweep ends or is interrupted.
-    scheduler : str, optional
-        Address of a Dask scheduler (``tcp://host:8786``): the runs go to that cluster
-        through joblib's Dask backend.
-    progress : bool, optional
-        tqdm progress bar (default: when stderr is a terminal).
-
-    Returns
-    -------
-    pandas.DataFrame
-        In the order of ``configs``; ``attrs["notes"]``: messages on corrupt cache entries.
-    """
-    import sys
-    import warnings
-
+def _rows(configs: list[dict], n_jobs: int, scheduler: str | None, progress: bool):
+    """The rows of ``configs`` in order, as they are computed."""
     import joblib
+
+    tasks = (joblib.delayed(run_config)(c) for c in configs)
+    if scheduler is not None:
+        from dask.distributed import Client
+        with Client(scheduler), joblib.parallel_config(backend="dask"):
+            yield from joblib.Parallel(return_as="generator")(tasks)
+        return
+    n = workers(n_jobs, len(configs))
+    from tqdm.auto import tqdm
+    if n == 1:
+        yield from (tqdm if progress else iter)(run_config(c) for c in configs)
+        return
+    try:
+        with joblib.parallel_config(backend="loky", inner_max_num_threads=1):
+            gen = joblib.Parallel(n_jobs=n, return_as="generator")(tasks)
+            yield from (tqdm(gen, total=len(configs), desc="sweep") if progress else gen)
+    finally:                                     # joblib's workers would idle for minutes
+        from joblib.externals.loky import reusable_executor
+        if reusable_executor._executor is not None:
+            reusable_executor._executor.shutdown(wait=True, kill_workers=True)
+
+
+def run_sweep(configs: Sequence[dict], cache: bool = True, n_jobs: int = -1, scheduler: str | None = None,
+              progress: bool | None = None):
+    """Run the configurations (all checked first): a ``pandas.DataFrame``, one row each, in their order.
+
+    ``cache``: read and keep rows in the disk cache (a row read back has ``cached`` True; a cache
+    that cannot be used is a note in ``attrs["notes"]``); ``n_jobs``: worker processes, non-zero
+    (< 0: one per core; never more than cores or runs); ``scheduler``: a Dask scheduler's address
+    (``tcp://host:8786``); ``progress``: a progress bar (default: when stderr is a terminal).
+    """
     import pandas as pd
 
     if isinstance(configs, dict):
-        raise TypeError("configs must be a sequence of configurations (dicts), got one dict")
-    configs = list(configs)
-    for i, c in enumerate(configs):
-        _check_keys(c, f"configs[{i}]")
-    configs = [dict(c) for c in configs]
-    if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs == 0:
-        raise ValueError(f"n_jobs must be a non-zero integer (-1: one per core), got {n_jobs!r}")
-    cache = None if cache_dir is None else str(cache_dir)
-    if not configs:
-        df = pd.DataFrame(columns=[*DEFAULTS, *_ROW_KEYS])
-        df.attrs["notes"] = []
-        return df
-    if progress is None:
-        progress = sys.stderr.isatty()
-    tasks = (joblib.delayed(_cached_run)(c, cache) for c in configs)
-    if scheduler is not None:
-        from dask.distributed import Client
-        with Client(scheduler) as client, joblib.parallel_config(backend="dask"):
-            del client
-            out = joblib.Parallel(return_as="list")(tasks)
-    else:
+        raise ValueError("configs must be a sequence of configurations, got one dict")
+    cfgs = [normalize_config(c, f"configs[{i}]") for i, c in enumerate(configs)]
+    _jobs(n_jobs, "n_jobs")
+    store, notes = None, []
+    if flag(cache, "cache") and not env_flag("VSA_NO_CACHE"):
         try:
-            with joblib.parallel_config(backend="loky", inner_max_num_threads=1):
-                gen = joblib.Parallel(n_jobs=n_jobs, return_as="generator")(tasks)
-                if progress:
-                    from tqdm.auto import tqdm
-                    gen = tqdm(gen, total=len(configs), desc="sweep")
-                out = list(gen)
-        finally:
-            _shutdown_loky()
-    rows = [r for r, _ in out]
-    notes = [n for _, n in out if n]
-    for n in notes:
-        warnings.warn(n, RuntimeWarning, stacklevel=2)
-    df = pd.DataFrame(rows)
+            store = Cache("sweep")
+        except CacheError as exc:
+            notes.append(f"the sweep cache is not used: {exc}")
+    rows, todo = [None] * len(cfgs), {}         # todo: key -> the indices of its configurations
+    for i, key in enumerate(map(config_key, cfgs)):
+        hit = store.get(key) if store is not None else None
+        if hit is None:
+            todo.setdefault(key, []).append(i)
+        else:
+            rows[i] = {**json.loads(hit.read_bytes()), "cached": True}
+    progress = sys.stderr.isatty() if progress is None else progress
+    for key, row in zip(todo, _rows([cfgs[v[0]] for v in todo.values()], n_jobs, scheduler, progress)):
+        if store is not None and not row["failed"]:
+            try:
+                store.put(key, json.dumps(row).encode())
+            except OSError as exc:
+                notes.append(f"a row was not cached: {exc}")
+        for i in todo[key]:
+            rows[i] = {**row, "cached": False}
+    df = pd.DataFrame(rows, columns=None if rows else [*DEFAULTS, "rmse_deg", "failed", "error", "cached"])
     df.attrs["notes"] = notes
     return df
 
 
-def grid(base: dict | None = None, **axes: Iterable) -> list[dict]:
-    """All combinations of the ``axes`` values on top of ``base``.
-
-    Parameters
-    ----------
-    base : dict, optional
-        The configuration the axes vary.
-    **axes : iterable
-        Key -> values (a list; a string is refused, not split into letters).
-
-    Returns
-    -------
-    list of dict
+def grid(base: dict | None = None, **axes: Sequence) -> list[dict]:
+    """All combinations of the ``axes`` values (each a non-empty list) on top of ``base``.
 
     Examples
     --------
     >>> [c["Ts"] for c in grid({"controller": "slmpc"}, Ts=[0.005, 0.01])]
     [0.005, 0.01]
     """
-    base = dict(base or {})
     for k, v in axes.items():
-        if isinstance(v, (str, bytes, dict)) or not isinstance(v, Iterable):
-            raise TypeError(f"grid: {k} must be a list of values, got {v!r}")
-    axes = {k: list(v) for k, v in axes.items()}
-    for k, v in axes.items():
-        if not v:
-            raise ValueError(f"grid: {k} has no values")
-    names = list(axes)
-    return [{**base, **dict(zip(names, values))} for values in itertools.product(*axes.values())]
+        if not isinstance(v, (list, tuple)) or not v:
+            raise ValueError(f"{k} must be a non-empty list of values, got {v!r}")
+    return [{**(base or {}), **dict(zip(axes, values))} for values in itertools.product(*axes.values())]
 
 
 def monte_carlo(base: dict | None = None, n: int = 100, seed: int = 0) -> list[dict]:
-    """``n`` perturbed-plant configurations with seeds drawn from ``seed`` (reproducible).
-
-    Parameters
-    ----------
-    base : dict, optional
-        The configuration to perturb (its emulation, if any, gets the same seed).
-    n : int
-        Number of samples (>= 1).
-    seed : int
-        Seed of the seeds (>= 0).
-
-    Returns
-    -------
-    list of dict
-
-    Examples
-    --------
-    >>> len(monte_carlo({"duration": 1.0}, 3, seed=1))
-    3
-    """
-    for name, v, lo in (("n", n, 1), ("seed", seed, 0)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
-            raise TypeError(f"monte_carlo: {name} must be an integer, got {v!r}")
-        if v < lo:
-            raise ValueError(f"monte_carlo: {name} must be >= {lo}, got {v}")
-    rng = np.random.default_rng(seed)
-    seeds = rng.integers(0, 2**31 - 1, size=n)
+    """``n`` perturbed-plant configurations with seeds drawn from ``seed``; an emulation gets the same seed."""
+    seeds = np.random.default_rng(integer(seed, "seed", 0)).integers(0, 2**31 - 1, size=integer(n, "n"))
     out = []
-    for s in seeds:
-        c = {**dict(base or {}), "perturb_seed": int(s)}
+    for s in map(int, seeds):
+        c = {**(base or {}), "perturb_seed": s}
         if c.get("emulation"):
-            c["emulation"] = {**c["emulation"], "seed": int(s)}
+            c["emulation"] = {**c["emulation"], "seed": s}
         out.append(c)
     return out
 
 
-def _read_doc(path: Path):
-    name = str(path)
-    suffix = path.suffix.lower()
-    if suffix == ".toml":
-        raise SweepFileError(name, "", "a TOML file; sweep files are JSON (.json) or YAML (.yaml, .yml)")
+def _read(path: Path) -> dict:
+    name, suffix = str(path), path.suffix.lower()
     if suffix not in (".json", ".yaml", ".yml"):
-        raise SweepFileError(name, "", f"unknown file type {suffix or '(no extension)'!r}; "
-                             "sweep files are JSON (.json) or YAML (.yaml, .yml)")
+        raise SweepFileError(f"{name}: unknown file type {suffix or '(none)'!r}; sweep files are JSON or YAML")
     try:
         text = path.read_text()
-    except FileNotFoundError:
-        raise SweepFileError(name, "", "no such file") from None
-    except IsADirectoryError:
-        raise SweepFileError(name, "", "is a folder, not a sweep file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SweepFileError(name, "", f"cannot be read: {exc}") from None
-    if not text.strip():
-        raise SweepFileError(name, "", "the file is empty")
-    if suffix == ".json":
-        try:
-            doc = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise SweepFileError(name, "", f"not valid JSON: {exc.msg} at line {exc.lineno} "
-                                 f"column {exc.colno}") from None
-    else:
         import yaml
-        try:
-            doc = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            mark = getattr(exc, "problem_mark", None)
-            where = f" at line {mark.line + 1} column {mark.column + 1}" if mark is not None else ""
-            problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-            raise SweepFileError(name, "", f"not valid YAML: {problem}{where}") from None
-    if doc is None:
-        raise SweepFileError(name, "", "the file holds no settings (null or only comments)")
-    if not isinstance(doc, dict):
-        raise SweepFileError(name, "", f"must hold a mapping of keys (base, grid, ...), "
-                             f"got a {type(doc).__name__}: {json.dumps(doc)[:60]}")
+        doc = (json.loads(text) if text.strip() else None) if suffix == ".json" else yaml.safe_load(text)
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SweepFileError(f"{name}: cannot be read: {getattr(exc, 'strerror', None) or exc}") from None
+    except Exception as exc:                      # json.JSONDecodeError, yaml.YAMLError
+        raise SweepFileError(f"{name}: not valid {'JSON' if suffix == '.json' else 'YAML'}: "
+                             f"{' '.join(str(exc).split())}") from None
+    if not isinstance(doc, dict) or not doc:
+        raise SweepFileError(f"{name}: must hold a mapping of the keys {', '.join(FILE_KEYS)}, got {doc!r:.60}")
     return doc
 
 
 def load_sweep_file(path: str | os.PathLike, max_runs: int | None = None) -> tuple[list[dict], dict]:
-    """Read a sweep description (JSON or YAML), check it against :func:`sweep_file_schema` and expand it.
+    """The normalized configurations of a sweep file (JSON or YAML) and the run options it gives.
 
-    The file holds ``base`` (a configuration), optionally ``grid`` (``{key: [values]}``),
-    ``monte_carlo`` (``{"n": 100, "seed": 0}``), the run options ``out`` (CSV path),
-    ``cache_dir``, ``n_jobs``, ``scheduler``, and ``max_runs`` (default
-    :data:`MAX_RUNS`): a file that expands to more runs is refused unless it (or the
-    argument ``max_runs``) allows them. Every configuration is normalized
-    (:func:`normalize_config`) before anything runs.
-
-    Parameters
-    ----------
-    path : path-like
-        The file (``.json``, ``.yaml``, ``.yml``).
-    max_runs : int, optional
-        Overrides the file's ``max_runs`` (the command line's ``--max-runs``).
-
-    Returns
-    -------
-    (configs, options)
-        The normalized configurations and the run options given in the file.
-
-    Raises
-    ------
-    SweepFileError
-        One line naming the file and the key.
+    Keys: ``base`` (a configuration), ``grid`` (``{key: [values]}``), ``monte_carlo`` (``{n, seed}``)
+    and the run options ``out`` (CSV), ``cache`` (bool), ``n_jobs``, ``scheduler``, ``max_runs``
+    (default :data:`MAX_RUNS`, overridden by the argument ``max_runs``, the command line's
+    ``--max-runs``). Anything wrong is a :class:`SweepFileError` naming the file and the key.
     """
-    path = Path(path)
-    name = str(path)
-    doc = _read_doc(path)
-    _validate(doc, sweep_file_schema(), name)
-    base = doc.get("base", {})
-    axes = doc.get("grid") or {}
-    mc = doc.get("monte_carlo")
-    n_runs = math.prod(len(v) for v in axes.values()) * (int(mc.get("n", 100)) if mc is not None else 1)
-    if max_runs is not None:
-        if isinstance(max_runs, bool) or not isinstance(max_runs, int) or max_runs < 1:
-            raise SweepFileError(name, "max_runs", f"--max-runs must be a positive integer, got {max_runs!r}")
-        limit, source = max_runs, "--max-runs"
-    else:
-        limit, source = int(doc.get("max_runs", MAX_RUNS)), "max_runs"
-    if n_runs > limit:
-        raise SweepFileError(name, "grid" if axes else "monte_carlo",
-                             f"expands to {n_runs} runs, more than {source} = {limit}; set max_runs "
-                             "in the file (or --max-runs) to run that many")
-    configs = grid(base, **axes) if axes else [dict(base)]
-    if mc is not None:
-        configs = [c for b in configs for c in monte_carlo(b, int(mc.get("n", 100)), int(mc.get("seed", 0)))]
-    keys = {k: (f"grid.{k}" if k in axes else f"base.{k}") for k in DEFAULTS}
-    out = []
-    for c in configs:
+    name, doc = str(path), _read(Path(path))
+
+    def check(key, fun, *args):
         try:
-            out.append(normalize_config(c, name))
-        except SweepFileError as exc:
-            # a combination the schema cannot see alone (e.g. a horizon_time shorter than Ts)
-            top, _, rest = exc.key.partition(".")
-            raise SweepFileError(name, keys.get(top, top) + (f".{rest}" if rest else ""),
-                                 exc.message) from None
-    opts = {k: doc[k] for k in ("out", "cache_dir", "n_jobs", "scheduler", "max_runs") if k in doc}
-    return out, opts
+            return fun(*args)
+        except (TypeError, ValueError) as exc:
+            raise SweepFileError(f"{name}: {key}: {' '.join(str(exc).split())}") from None
+
+    unknown = sorted(set(doc) - set(FILE_KEYS))
+    if unknown:
+        raise SweepFileError(f"{name}: {unknown[0]}: unknown key; known: {', '.join(FILE_KEYS)}")
+    base, axes, mc = (check(k, _optional(_mapping), doc.get(k), k, known) or {}     # base, grid: normalize_config
+                      for k, known in (("base", None), ("grid", None), ("monte_carlo", ("n", "seed"))))
+    opts = {k: check(k, fun, doc[k], k) for k, fun in _OPTIONS.items() if k in doc}
+    for k, v in axes.items():
+        if not isinstance(v, list) or not v:
+            raise SweepFileError(f"{name}: grid.{k}: must be a non-empty list of values, got {v!r}")
+    n_mc = check("monte_carlo.n", integer, mc.get("n", 100), "n") if doc.get("monte_carlo") is not None else 1
+    limit = opts.get("max_runs", MAX_RUNS) if max_runs is None else check("--max-runs", integer, max_runs, "max_runs")
+    if (n := math.prod(map(len, axes.values())) * n_mc) > limit:
+        raise SweepFileError(f"{name}: {'grid' if axes else 'monte_carlo'}: expands to {n} runs, more than max_runs = "
+                             f"{limit}; set max_runs in the file (or --max-runs) to run that many")
+    configs = grid(base, **axes)
+    if doc.get("monte_carlo") is not None:
+        configs = [c for b in configs for c in check("monte_carlo", monte_carlo, b, n_mc, mc.get("seed", 0))]
+    where = {k: f"grid.{k}" if k in axes else f"base.{k}" for k in {*DEFAULTS, *base, *axes}}
+    return [normalize_config(c, name, where) for c in configs], opts
 
 
-def write_results(df, out: str | os.PathLike) -> Path:
-    """Write the sweep's table as CSV, atomically; if that fails, into a file that does not get lost.
-
-    Parameters
-    ----------
-    df : pandas.DataFrame
-        Output of :func:`run_sweep`.
-    out : path-like
-        Target CSV.
-
-    Returns
-    -------
-    Path
-        ``out``.
-
-    Raises
-    ------
-    OSError
-        When ``out`` cannot be written; the table is then saved in the temporary folder
-        and the message names that file, so a long sweep is never lost.
-    """
-    import secrets
-    import tempfile
-
-    from .io import write_text_atomic
-
-    text = df.to_csv(index=False)
+def write_results(df, out: Path) -> Path:
+    """The table as CSV at ``out``, through a temporary file beside it (a reader sees the old or the new file)."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
     try:
-        return write_text_atomic(out, text)
-    except OSError as exc:
-        rescue = Path(tempfile.gettempdir()) / f"vsa-sweep-{os.getpid()}-{secrets.token_hex(3)}.csv"
-        write_text_atomic(rescue, text)
-        raise OSError(exc.errno, f"cannot write {str(out)!r} ({exc.strerror or exc}); the results "
-                      f"were saved to {rescue}") from exc
+        tmp.write_text(df.to_csv(index=False))
+        os.replace(tmp, out)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return out

@@ -1,11 +1,6 @@
-"""The book's Fig. 1: the block diagram of SLMPC's four stages in the loop with the plant.
+"""The paper's Fig. 1 (missing from its text), redrawn from its Sec. II: SLMPC's four stages in the loop.
 
-Book chapter: ``book/00_introduction.ipynb`` (also used in ``book/06_closed_loop.ipynb``).
-
-The paper's Fig. 1 is missing from its text; :func:`fig_scheme` redraws it from Sec. II with
-matplotlib: linearize → discretize → condense (prediction and QP) → solve, every sample,
-with the plant, the measured state fed back and the previous input held in memory, and
-under each stage the function of the package that does it (:data:`STAGES`).
+Book chapter: ``book/00_introduction.ipynb`` (also ``book/06_closed_loop.ipynb``).
 """
 from __future__ import annotations
 
@@ -14,26 +9,10 @@ from typing import NamedTuple
 import matplotlib.pyplot as plt
 from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
 
-__all__ = ["Stage", "STAGES", "PLANT_CODE", "fig_scheme"]
-
 
 class Stage(NamedTuple):
-    """One stage of the SLMPC loop as :func:`fig_scheme` draws it.
-
-    Parameters
-    ----------
-    title : str
-        The stage's name ("Linearize", ...).
-    what : tuple of str
-        Lines of matplotlib mathtext: what the stage computes.
-    equations : str
-        The paper's equations of the stage, e.g. ``"eqs. (1)-(4)"``.
-    code : tuple of str
-        Dotted names of the package's functions doing the stage (importable).
-    method : str
-        The :class:`vsa.slmpc.SLMPC` method that calls them, in the order of
-        :meth:`vsa.slmpc.SLMPC.control`.
-    """
+    """One stage as drawn: title, mathtext lines, the paper's equations, the package's functions doing it
+    and the :class:`~vsa.core.slmpc.SLMPC` method calling them."""
 
     title: str
     what: tuple[str, ...]
@@ -42,29 +21,29 @@ class Stage(NamedTuple):
     method: str
 
 
-#: The four stages of one :meth:`vsa.slmpc.SLMPC.control` call, in order.
+#: The four stages of one :meth:`vsa.core.slmpc.SLMPC.control` call, in order.
 STAGES: tuple[Stage, ...] = (
     Stage("Linearize",
           (r"$A_c,\ B_c,\ \mathcal{K}$ at the measured",
            r"state $\mathbf{x}^k$ and input $\mathbf{u}^{k-1}$"),
-          "eqs. (1)–(4)", ("vsa.linearize.linearize",), "linearize_at"),
+          "eqs. (1)–(4)", ("vsa.core.linearize.linearize",), "linearize_at"),
     Stage("Discretize",
           (r"$A_d,\ B_d,\ \mathbb{K}$: exact for",
            r"an input held over $T_s$"),
-          "eqs. (5)–(11)", ("vsa.discretize.discretize",), "discretize_model"),
+          "eqs. (5)–(11)", ("vsa.core.discretize.discretize",), "discretize_model"),
     Stage("Condense",
           (r"prediction $P, H, E$; $P_x, H_x, E_x$",
            r"QP in $\delta\mathbf{u}$: $G_\Delta,\ W_\Delta,\ U$"),
           "eqs. (12)–(22)",
-          ("vsa.prediction.increment_prediction", "vsa.qp.QPLayout.condense"), "condense"),
+          ("vsa.core.prediction.increment_prediction", "vsa.core.qp.QPLayout.condense"), "condense"),
     Stage("Solve the QP",
           (r"$\delta\mathbf{u}^{*}$; apply its first input",
            r"$\mathbf{u}^k = \mathbf{u}^{k-1} + \delta\mathbf{u}_1$"),
-          "eq. (22)", ("vsa.qp.solve_daqp", "vsa.qp.solve_relaxed"), "_solve"),
+          "eq. (22)", ("vsa.core.qp.solve_daqp", "vsa.core.qp.solve_relaxed"), "control"),
 )
 
 #: What simulates the plant in the package (the robot's model, the closed loop).
-PLANT_CODE: tuple[str, ...] = ("vsa.model.VSAModel", "vsa.simulate.simulate")
+PLANT_CODE: tuple[str, ...] = ("vsa.core.model.VSAModel", "vsa.lab.simulate.simulate")
 
 _STAGE_FACE = "#e8f0fb"
 _STAGE_EDGE = "#2f5d9a"
@@ -84,7 +63,7 @@ def _box(ax, x0: float, y0: float, w: float, h: float, face: str, edge: str,
         ax.text(x0 + w / 2, y0 + h - step * (i + 1), text, ha="center", va="center", **style)
 
 
-def _split_name(name: str, width: int = 26) -> list[str]:
+def _split_name(name: str, width: int = 30) -> list[str]:
     """A dotted name on one line, or on two (split at its last dot) when it is long."""
     if len(name) <= width or "." not in name:
         return [name]
@@ -92,61 +71,21 @@ def _split_name(name: str, width: int = 26) -> list[str]:
     return [head + ".", tail]
 
 
-def _arrow(ax, points: list[tuple[float, float]], color: str = "black", label: str = "",
-           label_at: tuple[float, float] | None = None, label_ha: str = "center") -> None:
+def _arrow(ax, points: list[tuple[float, float]], color: str = "black") -> None:
     """A polyline with an arrow head at its last point."""
     for (xa, ya), (xb, yb) in zip(points[:-2], points[1:-1]):
         ax.plot([xa, xb], [ya, yb], color=color, linewidth=1.4, solid_capstyle="butt")
     ax.add_patch(FancyArrowPatch(points[-2], points[-1], arrowstyle="-|>", mutation_scale=14,
                                  color=color, linewidth=1.4, shrinkA=0, shrinkB=0))
-    if label:
-        ax.text(*label_at, label, ha=label_ha, va="center", fontsize=10, color=color,
-                bbox=dict(facecolor="white", edgecolor="none", pad=1.0))
 
 
 def fig_scheme(show_code: bool = True, figsize: tuple[float, float] = (10.0, 5.8)) -> plt.Figure:
-    """Block diagram of successive-linearization MPC, the paper's Fig. 1 redrawn.
+    """The paper's Fig. 1 redrawn: the four stages in the loop, with the package's functions if ``show_code``.
 
-    Book chapter: ``book/00_introduction.ipynb`` (also used in ``book/06_closed_loop.ipynb``).
-
-    Inside the controller frame the four stages of :data:`STAGES` (linearize, discretize,
-    condense, solve) run left to right once per sample; the first input goes to the plant,
-    the measured state comes back to the linearization, and the input is kept for the next
-    sample (the increments start from it). The reference enters the condensing stage.
-
-    Parameters
-    ----------
-    show_code : bool
-        Write under each block the package's functions that do it (:attr:`Stage.code`,
-        :data:`PLANT_CODE`) in monospace.
-    figsize : tuple of float
-        Figure size (width, height) in inches.
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        One axis without ticks (data coordinates 0-100 by 0-56).
-
-    Examples
-    --------
-    >>> fig = fig_scheme()
-    >>> texts = [t.get_text() for t in fig.axes[0].texts]
-    >>> [s.title in " ".join(texts) for s in STAGES]
-    [True, True, True, True]
-    >>> "vsa.discretize.discretize" in texts
-    True
-    >>> plt.close(fig)
+    Inside the controller frame the stages of :data:`STAGES` run left to right once per sample; the
+    first input goes to the plant, the measured state comes back, the input is kept for the next sample.
     """
-    if not isinstance(show_code, bool):
-        raise TypeError(f"show_code must be a bool, got {type(show_code).__name__}")
-    try:
-        width, height = (float(v) for v in figsize)
-    except (TypeError, ValueError):
-        raise TypeError(f"figsize must be a pair of numbers (inches), got {figsize!r}") from None
-    if not (width > 0 and height > 0):
-        raise ValueError(f"figsize must be positive, got {figsize!r}")
-
-    fig, ax = plt.subplots(figsize=(width, height))
+    fig, ax = plt.subplots(figsize=figsize)
     ax.set_xlim(0, 100)
     ax.set_ylim(0, 56)
     ax.set_axis_off()
@@ -159,7 +98,7 @@ def fig_scheme(show_code: bool = True, figsize: tuple[float, float] = (10.0, 5.8
     ax.text(7.5, 48, r"SLMPC, every sample $k$ (every $T_s$)", ha="left", va="center",
             fontsize=11, fontweight="bold", color="0.25")
     if show_code:
-        ax.text(98, 48, "vsa.slmpc.SLMPC.control(x, u_prev, r)", ha="right", va="center",
+        ax.text(98, 48, "vsa.core.slmpc.SLMPC.control(x, u_prev, r)", ha="right", va="center",
                 **code_style)
 
     # The four stages.

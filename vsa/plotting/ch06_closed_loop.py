@@ -9,67 +9,33 @@ from typing import Any
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.colors import ListedColormap
 
-from .style import BOUND_STYLE, default_metadata, output_series, reference_symbol
-
-__all__ = ["fig_reference", "fig_stage_times", "fig_constraint_activity"]
-
-
-def _holding_band_deg(model: Any, step: float = 0.25) -> tuple[float, float] | None:
-    """Link angles (deg) around hanging where :meth:`~vsa.model.VSAModel.equilibrium` finds a rest state."""
-    ok = []
-    for a in np.arange(-180.0, 0.0 + step / 2, step):
-        try:
-            model.equilibrium(np.deg2rad(a))
-            ok.append(a)
-        except ValueError:
-            pass
-    return (min(ok), max(ok)) if ok else None
+from .ch01_model import holding_angles
+from .style import BOUND_STYLE, metadata, output_series, reference_symbol
 
 
 def fig_reference(reference: Any, model: Any = None) -> plt.Figure:
-    """The link reference: position (deg) and velocity (rad/s) over time.
+    """The reference's position (deg) and velocity (rad/s), ``reference.r[:, :2]``, over time.
 
-    Book chapter: ``book/06_closed_loop.ipynb``.
-
-    Parameters
-    ----------
-    reference : vsa.reference.Reference
-        E.g. :func:`vsa.reference.paper_reference`: times ``t`` (s), link angle ``psi``
-        (rad) and velocity ``dpsi`` (rad/s), shape (n,) each.
-    model : VSAModel, optional
-        If given, the band of link angles where the springs can hold the link at rest
-        (where :meth:`~vsa.model.VSAModel.equilibrium` finds a rest state, scanned every
-        0.25 deg) is shaded on the position panel, its limits dotted; the labels are the
-        model's outputs' (default: the paper's robot's).
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        Two axes sharing the time axis: ``psi1_ref`` (deg) and ``dpsi1_ref`` (rad/s).
-
-    Examples
-    --------
-    >>> from vsa.reference import paper_reference
-    >>> fig = fig_reference(paper_reference().truncated(1.0))
-    >>> fig.axes[0].get_ylabel()
-    '$\\\\psi_{1,ref}$ (deg)'
-    >>> plt.close(fig)
+    Given a model, the band of link angles around hanging where the springs hold the link at rest
+    (where :meth:`~vsa.core.model.VSAModel.equilibrium` succeeds, scanned every 0.25 deg) is shaded.
     """
-    meta = default_metadata() if model is None else model
-    pos, vel = output_series(meta, 0), output_series(meta, 1)
+    pos, vel = output_series(metadata(model), 0), output_series(metadata(model), 1)
     pos_ref, vel_ref = reference_symbol(pos.symbol), reference_symbol(vel.symbol)
     fig, (ax_p, ax_v) = plt.subplots(2, 1, figsize=(10, 5), sharex=True,
                                      gridspec_kw=dict(height_ratios=[1.6, 1]))
-    ax_p.plot(reference.t, pos.convert(reference.psi), color="C0", lw=1.4, label=pos_ref)
-    ax_v.plot(reference.t, vel.convert(reference.dpsi), color="C1", lw=1.1,
+    r = np.asarray(reference.r)
+    ax_p.plot(reference.t, pos.convert(r[:, 0]), color="C0", lw=1.4, label=pos_ref)
+    ax_v.plot(reference.t, vel.convert(r[:, 1]), color="C1", lw=1.1,
               label=f"{vel_ref} (numerical derivative)")
     if model is not None:
-        band = _holding_band_deg(model)
-        if band is not None:
-            ax_p.axhspan(band[0], band[1], color="0.93", zorder=0,
-                         label=f"springs hold the link at rest: [{band[0]:.1f}, {band[1]:.1f}]°")
-            for b in band:
+        psi = np.arange(-180.0, 0.125, 0.25)
+        held = psi[holding_angles(model, psi)]
+        if held.size:
+            ax_p.axhspan(held.min(), held.max(), color="0.93", zorder=0,
+                         label=f"springs hold the link at rest: [{held.min():.1f}, {held.max():.1f}]°")
+            for b in (held.min(), held.max()):
                 ax_p.axhline(b, **BOUND_STYLE)
     ax_p.axhline(-90.0, color="0.6", lw=0.8, ls="--")
     ax_p.set_ylabel(f"{pos_ref} ({pos.unit})")
@@ -82,39 +48,11 @@ def fig_reference(reference: Any, model: Any = None) -> plt.Figure:
     return fig
 
 
-def fig_stage_times(t: np.ndarray, times: Mapping[str, np.ndarray],
-                    iterations: np.ndarray | None = None,
+def fig_stage_times(t: np.ndarray, times: Mapping[str, np.ndarray], iterations: np.ndarray | None = None,
                     Ts: float | None = None) -> plt.Figure:
-    """Computation time of each stage of a controller, per sample, and the QP iterations.
+    """Seconds per sample ``times[stage]`` (N,) of each stage: box plots and time series (ms), QP iterations.
 
-    Book chapter: ``book/06_closed_loop.ipynb``.
-
-    Parameters
-    ----------
-    t : ndarray, shape (N,)
-        Sample times (s).
-    times : mapping stage -> ndarray, shape (N,)
-        Seconds spent in each stage at each sample (e.g. ``linearize``, ``discretize``,
-        ``condense``, ``solve``, ``total`` of :attr:`vsa.slmpc.SLMPC.diagnostics`).
-    iterations : ndarray, shape (N,), optional
-        QP iterations per sample; drawn in a third panel.
-    Ts : float, optional
-        Sampling time (s), dotted on the time axes.
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        Box plots per stage (ms, log scale; boxes: quartiles, whiskers: 5th-95th
-        percentile, the median printed above each box), the time series per stage
-        (ms, log scale), and the iterations if given.
-
-    Examples
-    --------
-    >>> t = np.arange(3) * 0.01
-    >>> fig = fig_stage_times(t, {"solve": np.array([1e-3, 2e-3, 3e-3])}, iterations=np.array([1, 2, 2]))
-    >>> [txt.get_text() for txt in fig.axes[0].texts], fig.axes[2].get_title()
-    (['2.000'], 'median 2, max 2')
-    >>> plt.close(fig)
+    Boxes: quartiles, whiskers 5th-95th percentile, the median (ms) above each; ``Ts`` dotted.
     """
     n_ax = 3 if iterations is not None else 2
     fig, axes = plt.subplots(1, n_ax, figsize=(4.4 * n_ax, 3.8),
@@ -153,32 +91,7 @@ def fig_stage_times(t: np.ndarray, times: Mapping[str, np.ndarray],
 
 
 def fig_constraint_activity(t: np.ndarray, activity: Mapping[str, np.ndarray]) -> plt.Figure:
-    """When each constrained quantity is at its bound: one row per quantity over time.
-
-    Book chapter: ``book/06_closed_loop.ipynb``.
-
-    Parameters
-    ----------
-    t : ndarray, shape (N,)
-        Sample times (s), equally spaced.
-    activity : mapping name -> ndarray of int, shape (N,)
-        ``-1`` at the lower bound, ``+1`` at the upper bound, ``0`` inside.
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        A raster (blue: lower bound, red: upper bound), each row labelled with the
-        percentage of samples at the lower / upper bound.
-
-    Examples
-    --------
-    >>> fig = fig_constraint_activity(np.arange(4) * 0.01, {"I1": np.array([0, 1, 1, 0])})
-    >>> fig.axes[0].get_yticklabels()[0].get_text()
-    'I1  (0.0% lo, 50.0% hi)'
-    >>> plt.close(fig)
-    """
-    from matplotlib.colors import ListedColormap
-
+    """When each quantity is at its bound: ``activity[name]`` (N,) is -1 (lower, blue), 0, +1 (upper, red)."""
     names = list(activity)
     M = np.array([np.asarray(activity[n], dtype=float) for n in names])
     t = np.asarray(t, dtype=float)

@@ -1,7 +1,6 @@
 """Figures of the NMPC chapter: prediction errors of models over one horizon, solver iterations.
 
-Book chapter: ``book/07_nmpc.ipynb`` (:func:`fig_prediction_error` also in ``book/09_errata.ipynb``,
-:func:`fig_solver_iterations` also in its appendix ``book/07a_nmpc_solver_details.ipynb``).
+Book chapter: ``book/07_nmpc.ipynb`` (also ``book/07a_nmpc_solver_details.ipynb``, ``book/09_errata.ipynb``).
 """
 from __future__ import annotations
 
@@ -11,47 +10,15 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
-from .style import BOUND_STYLE, default_metadata, output_series, reference_symbol, state_series
-
-__all__ = ["fig_prediction_error", "fig_solver_iterations"]
+from .style import BOUND_STYLE, metadata, output_series, reference_symbol, state_series
 
 
 def fig_prediction_error(t: np.ndarray, predictions: Mapping[str, np.ndarray], model: Any,
                          truth: str = "plant",
                          states: tuple[str, ...] = ("psi1", "dpsi1", "dtheta1")) -> plt.Figure:
-    """Prediction error of models against the plant over one horizon, one panel per state.
+    """``prediction - predictions[truth]`` (N+1, n_x) of each model over one horizon ``t`` (s, drawn in ms).
 
-    Book chapter: ``book/07_nmpc.ipynb`` (and ``book/09_errata.ipynb``).
-
-    Parameters
-    ----------
-    t : ndarray, shape (N+1,)
-        Time from the current sample (s); drawn in ms.
-    predictions : mapping name -> ndarray, shape (N+1, n_x)
-        Predicted states; the entry ``truth`` is the reference trajectory.
-    model : SymbolicModel
-        Names, labels and units of the states (its metadata).
-    truth : str
-        Key of the true trajectory (default ``"plant"``).
-    states : tuple of str
-        Names of ``model.state_names`` to draw (the angles that are outputs, ``psi1``, in
-        degrees).
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        ``prediction - truth`` per model and state, with the largest absolute error in
-        the legend.
-
-    Examples
-    --------
-    >>> from vsa.model import VSAModel
-    >>> x = np.zeros((2, 7))
-    >>> fig = fig_prediction_error(np.array([0.0, 0.01]), {"plant": x, "lin": x + 0.1}, VSAModel(),
-    ...                            states=("dpsi1",))
-    >>> fig.axes[0].get_legend().get_texts()[0].get_text(), fig.axes[0].get_ylabel()
-    ('lin (max 0.1)', '$\\\\dot\\\\psi_1$ error (rad/s)')
-    >>> plt.close(fig)
+    One panel per name of ``states`` (an output angle in degrees); the largest error in the legend.
     """
     X = np.asarray(predictions[truth], dtype=float)
     series = [state_series(model, s) for s in states]
@@ -77,46 +44,16 @@ def fig_prediction_error(t: np.ndarray, predictions: Mapping[str, np.ndarray], m
 def fig_solver_iterations(t: np.ndarray, iterations: Mapping[str, np.ndarray],
                           reference: np.ndarray | None = None, limit: float | None = None,
                           ylabel: str = "solver iterations per sample", model: Any = None) -> plt.Figure:
-    """Iterations of one or more solvers at each sample of a closed loop.
+    """Iterations per sample ``iterations[name]`` (N,) median and max in the legend; ``limit`` dotted.
 
-    Book chapter: ``book/07_nmpc.ipynb`` (the converged NMPC's IPOPT iterations) and its
-    appendix ``book/07a_nmpc_solver_details.ipynb`` (warm against cold starts).
-
-    Parameters
-    ----------
-    t : ndarray, shape (N,)
-        Sample times (s).
-    iterations : mapping name -> ndarray, shape (N,)
-        Iterations per sample (e.g. IPOPT iterations of a warm- and a cold-started NMPC).
-    reference : ndarray, shape (N,), optional
-        Reference of the first output (the link angle, rad); drawn in degrees in a panel
-        above, so that the peaks can be read against the steps entering the horizon.
-    limit : float, optional
-        An iteration limit (e.g. ``warm_max_iter`` of :class:`vsa.nmpc.NMPCSettings`, the
-        warm-start limit of the converged NMPC), dotted.
-    ylabel : str
-        Label of the iteration axis.
-    model : SymbolicModel, optional
-        For the label and unit of the reference (default: the paper's robot).
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        One step line per series, labelled ``"name (median m, max M)"``.
-
-    Examples
-    --------
-    >>> fig = fig_solver_iterations(np.arange(3) * 0.01, {"warm": np.array([3, 9, 4])}, limit=25)
-    >>> fig.axes[0].get_legend().get_texts()[0].get_text()
-    'warm (median 4, max 9)'
-    >>> plt.close(fig)
+    ``reference`` (N,), the first output's reference (rad), is drawn in degrees in a panel above.
     """
     t = np.asarray(t, dtype=float)
     if reference is not None:
-        ref = output_series(default_metadata() if model is None else model, 0)
+        ref = output_series(metadata(model), 0)
         fig, (ax_r, ax) = plt.subplots(2, 1, figsize=(10, 4.8), sharex=True,
                                        gridspec_kw=dict(height_ratios=[1, 2]))
-        ax_r.plot(t, ref.convert(np.asarray(reference, dtype=float)), color="0.4", lw=1.2)
+        ax_r.plot(t, ref.convert(reference), color="0.4", lw=1.2)
         ax_r.set_ylabel(f"{reference_symbol(ref.symbol)} ({ref.unit})")
         ax_r.grid(alpha=0.3)
     else:

@@ -1,6 +1,6 @@
 """Figures of the emulation chapter: velocity estimates, one state of several runs, summaries, sensitivities.
 
-Book chapter: ``book/11_emulation.ipynb``.
+Book chapter: ``book/11_emulation.ipynb`` (also ``book/11b_estimation.ipynb``).
 """
 from __future__ import annotations
 
@@ -12,11 +12,9 @@ import numpy as np
 
 from .style import controller_style, draw_bounds, quantity_bounds, state_series
 
-__all__ = ["fig_velocity_estimates", "fig_state_variants", "fig_emulation_summary", "fig_sensitivity"]
 
-
-def _time_window(t: np.ndarray, t_window: tuple[float, float] | None) -> np.ndarray:
-    """Samples of ``t`` inside ``t_window`` (s, both ends included, 1 ns slack); all if ``None``."""
+def _window(t: np.ndarray, t_window: tuple[float, float] | None) -> np.ndarray:
+    """Samples of ``t`` inside ``t_window`` (s, both ends, 1 ns slack); all if ``None``."""
     t = np.asarray(t, dtype=float)
     if t_window is None:
         return np.ones(t.size, dtype=bool)
@@ -24,47 +22,15 @@ def _time_window(t: np.ndarray, t_window: tuple[float, float] | None) -> np.ndar
 
 
 def fig_velocity_estimates(t: np.ndarray, true: np.ndarray, estimates: Mapping[str, np.ndarray],
-                           bound: float | None = None,
-                           t_window: tuple[float, float] | None = None,
+                           bound: float | None = None, t_window: tuple[float, float] | None = None,
                            ylabel: str = r"$\dot\theta_1$ (rad/s)") -> plt.Figure:
-    """A true velocity and its estimates from the read positions, and the estimation errors.
+    """A true velocity (N,) and its estimates (N,) held over a sample, and estimate minus true with its RMS.
 
-    Book chapter: ``book/11_emulation.ipynb``.
-
-    Parameters
-    ----------
-    t : ndarray, shape (N,)
-        Sample times (s).
-    true : ndarray, shape (N,)
-        The plant's velocity at the samples (e.g. rad/s).
-    estimates : mapping label -> ndarray, shape (N,)
-        Estimates in the unit of ``true``: what a sensor gives the controller (e.g. the rows of
-        :meth:`vsa.emulation.Sensor.measure` for several :class:`~vsa.emulation.Emulation`).
-    bound : float, optional
-        Symmetric bound ``|v| <= bound`` (unit of ``true``), dotted.
-    t_window : (float, float), optional
-        Time range drawn (s); default the whole run.
-    ylabel : str
-        Label of the velocity axis (default: the motor velocity of the paper's robot; for
-        a model's state use ``vsa.plotting.style.state_series(model, name).label``).
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        Top: the true velocity (thick grey) and each estimate, as steps held over a sample.
-        Bottom: estimate minus true velocity, each label with its RMS over the window.
-
-    Examples
-    --------
-    >>> t = np.arange(4) * 0.01
-    >>> fig = fig_velocity_estimates(t, np.zeros(4), {"noisy": np.array([0.1, -0.1, 0.1, -0.1])})
-    >>> [line.get_label() for line in fig.axes[1].get_lines()][1]
-    'noisy (RMS 0.10)'
-    >>> plt.close(fig)
+    ``bound`` draws ``|v| <= bound`` dotted; ``t_window`` (s) limits the time range.
     """
     t = np.asarray(t, dtype=float)
     true = np.asarray(true, dtype=float)
-    w = _time_window(t, t_window)
+    w = _window(t, t_window)
     fig, (a0, a1) = plt.subplots(2, 1, figsize=(10, 5.2), sharex=True,
                                  gridspec_kw=dict(height_ratios=[1.6, 1]))
     a0.plot(t[w], true[w], color="0.55", lw=2.5, alpha=0.7, marker="o", ms=2.5, label="true")
@@ -89,59 +55,25 @@ def fig_velocity_estimates(t: np.ndarray, true: np.ndarray, estimates: Mapping[s
 
 def fig_state_variants(results: Mapping[str, Mapping[str, Any]], model: Any, state: str = "dtheta1",
                        t_window: tuple[float, float] | None = None) -> plt.Figure:
-    """One state of several closed-loop runs, one panel per controller, with its bounds.
+    """State ``state`` of runs ``results[panel][variant]``, one panel per controller, its bound violations.
 
-    Book chapter: ``book/11_emulation.ipynb``.
-
-    Parameters
-    ----------
-    results : mapping panel title -> (mapping variant label -> SimResult)
-        E.g. ``{"SLMPC": {"ideal": res, "encoders": res2}, "NMPC (RTI)": {...}}``.
-    model : SymbolicModel
-        Gives the state's column, label and unit (its metadata) and its bounds
-        (``model.state_constraints``).
-    state : str
-        A name of ``model.state_names``; the plant's true state is drawn, in the model's
-        unit.
-    t_window : (float, float), optional
-        Time range (s).
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        One row per controller; each line labelled with its largest violation of the
-        bound inside the window (the first variant of each panel thick grey).
-
-    Examples
-    --------
-    >>> from types import SimpleNamespace
-    >>> from vsa.model import VSAModel
-    >>> x = np.zeros((3, 7))
-    >>> x[1, 5] = 6.0
-    >>> run = SimpleNamespace(t=np.arange(3) * 0.01, x=x)
-    >>> fig = fig_state_variants({"SLMPC": {"ideal": run}}, VSAModel(), "dtheta1")
-    >>> fig.axes[0].get_lines()[0].get_label(), fig.axes[0].get_ylabel()
-    ('ideal (exceeds by 1)', '$\\\\dot\\\\theta_1$ (rad/s)')
-    >>> plt.close(fig)
+    The first variant of each panel is drawn thick grey; the state in the model's unit.
     """
     s = state_series(model, state, degrees=False)
-    j = s.index
     bounds = quantity_bounds(model, state)
-    lo, hi = (None, None) if bounds is None else bounds
-    fig, axes = plt.subplots(len(results), 1, figsize=(10, 2.9 * len(results)), sharex=True,
-                             squeeze=False)
+    fig, axes = plt.subplots(len(results), 1, figsize=(10, 2.9 * len(results)), sharex=True, squeeze=False)
     for ax, (title, runs) in zip(axes[:, 0], results.items()):
         for i, (name, res) in enumerate(runs.items()):
-            w = _time_window(res.t, t_window)
-            v = np.asarray(res.x)[w, j]
+            w = _window(res.t, t_window)
+            v = np.asarray(res.x)[w, s.index]
             label = name
-            if lo is not None:
-                viol = float(np.max(np.maximum(0.0, np.maximum(lo - v, v - hi)), initial=0.0))
-                label = f"{name} (exceeds by {viol:.2g})"
+            if bounds is not None:
+                over = np.max(np.maximum(0.0, np.maximum(bounds[0] - v, v - bounds[1])), initial=0.0)
+                label = f"{name} (exceeds by {float(over):.2g})"
             ax.plot(np.asarray(res.t)[w], v, color="0.4" if i == 0 else f"C{i - 1}",
                     lw=1.6 if i == 0 else 1.0, label=label)
-        if lo is not None:
-            draw_bounds(ax, lo, hi)
+        if bounds is not None:
+            draw_bounds(ax, *bounds)
         ax.set_title(title, fontsize=10)
         ax.set_ylabel(s.label)
         ax.grid(alpha=0.3)
@@ -153,37 +85,10 @@ def fig_state_variants(results: Mapping[str, Mapping[str, Any]], model: Any, sta
 
 def fig_emulation_summary(table: Any, metrics: Mapping[str, str], variant: str = "variant",
                           controller: str = "controller", ncols: int = 3) -> plt.Figure:
-    """Grouped horizontal bars: one panel per measure, one group per variant, one bar per controller.
+    """Grouped horizontal bars of a DataFrame, one row per run: one panel per measure, one bar per controller.
 
-    Book chapter: ``book/11_emulation.ipynb``.
-
-    Parameters
-    ----------
-    table : pandas.DataFrame
-        One row per (variant, controller) run, with the columns ``variant``, ``controller``
-        and those of ``metrics``.
-    metrics : mapping column -> axis label
-        The measures drawn, one panel each.
-    variant, controller : str
-        Names of the grouping columns.
-    ncols : int
-        Panels per row.
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        Variants top to bottom in table order; each bar's value written beside it; the
-        controllers' legend above the panels.
-
-    Examples
-    --------
-    >>> import pandas as pd
-    >>> table = pd.DataFrame({"variant": ["ideal", "noisy"], "controller": ["SLMPC", "SLMPC"],
-    ...                       "rmse": [0.8, 0.9]})
-    >>> fig = fig_emulation_summary(table, {"rmse": "RMSE (deg)"})
-    >>> [float(p.get_width()) for p in fig.axes[0].patches]
-    [0.8, 0.9]
-    >>> plt.close(fig)
+    ``metrics`` maps columns to axis labels; one group of bars per ``variant`` (table order, top to
+    bottom), one bar per ``controller``, its value written beside it.
     """
     variants = list(dict.fromkeys(table[variant]))
     ctrls = list(dict.fromkeys(table[controller]))
@@ -191,8 +96,8 @@ def fig_emulation_summary(table: Any, metrics: Mapping[str, str], variant: str =
     ncols = max(1, min(ncols, n))
     nrows = -(-n // ncols)
     h_row = 0.19 * len(variants) * len(ctrls) + 1.0
-    fig, axes = plt.subplots(nrows, ncols, figsize=(3.9 * ncols + 2.2, h_row * nrows + 0.4),
-                             sharey=True, squeeze=False)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(3.9 * ncols + 2.2, h_row * nrows + 0.4), sharey=True,
+                             squeeze=False)
     height = 0.8 / len(ctrls)
     y0 = np.arange(len(variants))[::-1].astype(float)
     for ax, (col, label) in zip(axes.flat, metrics.items()):
@@ -222,30 +127,7 @@ def fig_emulation_summary(table: Any, metrics: Mapping[str, str], variant: str =
 
 def fig_sensitivity(panels: Sequence[tuple[str, np.ndarray, Mapping[str, np.ndarray]]],
                     ylabel: str) -> plt.Figure:
-    """A measure against a swept setting, one panel per setting, one line per controller.
-
-    Book chapter: ``book/11_emulation.ipynb``.
-
-    Parameters
-    ----------
-    panels : sequence of (xlabel, x, mapping label -> y)
-        ``x`` the setting's values, shape (n,) (unit in ``xlabel``); ``y`` the measure at
-        each, shape (n,); one line per label, styled per controller.
-    ylabel : str
-        Label of the measure.
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        One panel per setting, side by side.
-
-    Examples
-    --------
-    >>> fig = fig_sensitivity([("delay (ms)", [0.0, 1.0], {"SLMPC": [0.5, 0.7]})], "RMSE (deg)")
-    >>> fig.axes[0].get_lines()[0].get_ydata().tolist()
-    [0.5, 0.7]
-    >>> plt.close(fig)
-    """
+    """A measure over swept settings: one panel per ``(xlabel, x (n,), {controller: y (n,)})``."""
     panels = list(panels)
     fig, axes = plt.subplots(1, len(panels), figsize=(4.8 * len(panels), 3.4), squeeze=False)
     for ax, (xlabel, x, lines) in zip(axes[0], panels):

@@ -9,17 +9,14 @@ from typing import Any
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from .style import controller_style
 
-__all__ = ["fig_monte_carlo", "fig_paired_runs"]
 
-
-def _plain_log_ticks(axis: Any, lo: float | None = None, hi: float | None = None) -> None:
-    """Log-axis ticks labelled as plain numbers: at 1, 2, 5 per decade, or at the powers of
-    ten only when the data range ``lo .. hi`` spans more than two decades."""
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
-    wide = lo is not None and hi is not None and lo > 0 and hi / lo > 300
+def _plain_log_ticks(axis: Any, lo: float, hi: float) -> None:
+    """Log-axis ticks as plain numbers at 1, 2, 5 per decade (powers of ten only if ``hi / lo > 300``)."""
+    wide = lo > 0 and hi / lo > 300
     axis.set_major_locator(LogLocator(base=10, subs=(1.0,) if wide else (1.0, 2.0, 5.0)))
     axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
     axis.set_minor_formatter(NullFormatter())
@@ -28,43 +25,11 @@ def _plain_log_ticks(axis: Any, lo: float | None = None, hi: float | None = None
 def fig_monte_carlo(table: Any, metrics: Mapping[str, str], by: str = "controller",
                     nominal: Mapping[str, Mapping[str, float]] | None = None,
                     bins: int = 20, logx: bool | Collection[str] = False) -> plt.Figure:
-    """Distributions of measures over Monte Carlo runs: histograms (top) and ECDFs (bottom).
+    """Distributions of measures over Monte Carlo runs (a DataFrame, one row each): histograms and ECDFs.
 
-    Book chapter: ``book/12_robustness.ipynb``.
-
-    Parameters
-    ----------
-    table : pandas.DataFrame
-        One row per run (e.g. from :func:`vsa.sweep.run_sweep`); failed runs (column
-        ``failed``) are left out and their number is written in the title.
-    metrics : mapping column -> axis label
-        The measures, one column of panels each.
-    by : str
-        Column that groups the runs (one colour per group).
-    nominal : mapping group -> (mapping column -> value), optional
-        A reference value per group (e.g. the nominal plant), dashed vertical lines.
-    bins : int
-        Histogram bins (shared by the groups of a panel).
-    logx : bool or collection of str
-        Logarithmic value axes for all measures (``True``) or for the named columns (bins
-        spaced logarithmically over the positive values; values <= 0 are left out of the
-        histograms, not of the ECDFs' fractions).
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        The ECDF of a group at value ``v`` is the fraction of its runs with a measure
-        ``<= v``; the legend gives each group's median and 95th percentile.
-
-    Examples
-    --------
-    >>> import pandas as pd
-    >>> table = pd.DataFrame({"controller": ["SLMPC"] * 3, "rmse": [0.8, 0.9, np.nan],
-    ...                       "failed": [False, False, True]})
-    >>> fig = fig_monte_carlo(table, {"rmse": "RMSE (deg)"})
-    >>> fig.get_suptitle()
-    '2 runs (1 failed)'
-    >>> plt.close(fig)
+    One column of panels per column of ``metrics`` (-> axis label), one colour per group ``by``;
+    runs with ``failed`` are left out (counted in the title); ``nominal[group][column]`` dashed;
+    ``logx`` (all, or the named columns) uses log-spaced bins over the positive values.
     """
     ok = table[~table["failed"].astype(bool)] if "failed" in table else table
     n_failed = len(table) - len(ok)
@@ -109,32 +74,10 @@ def fig_monte_carlo(table: Any, metrics: Mapping[str, str], by: str = "controlle
 
 def fig_paired_runs(a: Mapping[str, np.ndarray], b: Mapping[str, np.ndarray],
                     labels: tuple[str, str] = ("SLMPC", "NMPC (RTI)"), log: bool = False) -> plt.Figure:
-    """Paired runs of two controllers on the same plants: one scatter panel per measure.
+    """Paired runs of two controllers on the same plants: ``a[measure]`` (n,) against ``b[measure]`` (n,).
 
-    Book chapter: ``book/12_robustness.ipynb``.
-
-    Parameters
-    ----------
-    a, b : mapping measure label -> ndarray, shape (n,)
-        The measure of controller ``labels[0]`` (x axis) and ``labels[1]`` (y axis), run
-        ``i`` of both on the same perturbed plant.
-    labels : (str, str)
-        Names of the two controllers.
-    log : bool
-        Logarithmic axes (for measures spanning orders of magnitude).
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        Points above the diagonal: ``labels[0]`` has the smaller value; each panel's title
-        gives the fraction of such runs.
-
-    Examples
-    --------
-    >>> fig = fig_paired_runs({"RMSE": np.array([1.0, 2.0])}, {"RMSE": np.array([1.5, 1.0])})
-    >>> fig.axes[0].get_title()
-    'SLMPC smaller in 50% of the plants'
-    >>> plt.close(fig)
+    One scatter per measure with the diagonal; each title gives the share of plants where
+    ``labels[0]`` has the smaller value.
     """
     names = list(a)
     fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 4.0), squeeze=False)

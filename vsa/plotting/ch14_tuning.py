@@ -1,6 +1,6 @@
-"""Figure of the tuning chapter: the compact tracking plot of the interactive tuning panel.
+"""The tuning chapter's interactive panel: sliders for Q, R, Ts and the horizon over a short SLMPC run.
 
-Book chapter: ``book/14_tuning.ipynb``.
+Book chapter: ``book/14_tuning.ipynb`` (the sliders need a live Jupyter kernel and ``ipywidgets``).
 """
 from __future__ import annotations
 
@@ -9,45 +9,16 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
+from ..core.model import VSAModel
+from ..core.slmpc import SLMPC
+from ..lab.metrics import rmse_deg, summarize
+from ..lab.reference import paper_reference
+from ..lab.simulate import SimResult, simulate
 from .style import REFERENCE_STYLE, draw_bounds, input_series, output_series
-
-__all__ = ["fig_tuning"]
 
 
 def fig_tuning(result: Any, model: Any, title: str = "") -> plt.Figure:
-    """Compact tracking plot of one run: link angle with reference, and the input currents.
-
-    Book chapter: ``book/14_tuning.ipynb``; used by the interactive tuning panel
-    (:func:`vsa.tuning.tuning_panel`).
-
-    Parameters
-    ----------
-    result : SimResult
-        The run (an SLMPC closed loop): its first output ``y[:, 0]`` against the
-        reference ``r[:, 0]``, and its inputs ``u``.
-    model : SymbolicModel
-        Labels, units and bounds of the output and the inputs (its metadata, ``u_lower``,
-        ``u_upper``).
-    title : str
-        Figure title (none if empty).
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        Two axes sharing the time axis: the link angle (deg) with the reference, and the
-        inputs with their bounds dotted.
-
-    Examples
-    --------
-    >>> from types import SimpleNamespace
-    >>> from vsa.model import VSAModel
-    >>> run = SimpleNamespace(t=np.arange(3) * 0.01, y=np.zeros((3, 2)), r=np.zeros((3, 2)),
-    ...                       u=np.zeros((3, 3)))
-    >>> fig = fig_tuning(run, VSAModel(), title="R = 1e-3")
-    >>> fig.axes[1].get_ylabel(), [t.get_text() for t in fig.axes[1].get_legend().get_texts()]
-    ('current (A)', ['I1', 'I2', 'Iw'])
-    >>> plt.close(fig)
-    """
+    """Compact plot of one run: the first output (deg) with its reference, the inputs with their bounds."""
     out = output_series(model, 0)
     inputs = [input_series(model, n) for n in model.input_names]
     fig, (a0, a1) = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
@@ -70,3 +41,56 @@ def fig_tuning(result: Any, model: Any, title: str = "") -> plt.Figure:
         fig.suptitle(title)
     fig.tight_layout()
     return fig
+
+
+def short_run(q_pos: float = 100.0, q_vel: float = 0.1, r_motor: float = 1e-3, r_wheel: float = 1e-1,
+              Ts: float = 0.01, horizon_time: float = 0.2, duration: float = 3.0,
+              model: VSAModel | None = None) -> tuple[SimResult, dict]:
+    """One SLMPC closed loop on the first ``duration`` s of the paper's reference, and its measures.
+
+    ``Q = (q_pos, q_vel)`` on (psi1, dpsi1), ``R = (r_motor, r_motor, r_wheel)`` on the increments,
+    the horizon ``round(horizon_time / Ts)`` samples; ``model`` (default the paper's robot) is both
+    the controller's and the plant. Returns the run and :func:`vsa.lab.metrics.summarize` of it.
+    """
+    model = model or VSAModel()
+    ctrl = SLMPC(model, Ts=Ts, horizon=int(round(horizon_time / Ts)), Q=(q_pos, q_vel),
+                 R=(r_motor, r_motor, r_wheel))
+    res = simulate(ctrl, model, paper_reference(Ts=Ts, duration=duration))
+    return res, summarize(res, model)
+
+
+def tuning_panel(duration: float = 3.0) -> Any:
+    """An ``ipywidgets.VBox``: sliders (Q, R, Ts, horizon in s) above :func:`fig_tuning` of :func:`short_run`.
+
+    Every change of a slider reruns the ``duration`` s closed loop and redraws; display it in a notebook.
+    """
+    import ipywidgets as w
+    from IPython.display import display
+
+    model = VSAModel()
+    log = dict(continuous_update=False, readout_format=".1e")
+    controls = {
+        "q_pos": w.FloatLogSlider(value=100.0, base=10, min=0, max=4, description="Q ψ", **log),
+        "q_vel": w.FloatLogSlider(value=0.1, base=10, min=-3, max=1, description="Q ψ̇", **log),
+        "r_motor": w.FloatLogSlider(value=1e-3, base=10, min=-5, max=0, description="R I1,I2", **log),
+        "r_wheel": w.FloatLogSlider(value=1e-1, base=10, min=-4, max=1, description="R Iw", **log),
+        "Ts": w.SelectionSlider(options=[0.002, 0.005, 0.01, 0.02], value=0.01, description="Ts (s)",
+                                continuous_update=False),
+        "horizon_time": w.SelectionSlider(options=[0.05, 0.1, 0.2, 0.3, 0.5], value=0.2,
+                                          description="horizon (s)", continuous_update=False),
+    }
+    out = w.Output()
+
+    def redraw(**kw: float) -> None:
+        res, s = short_run(duration=duration, model=model, **kw)
+        with out:
+            out.clear_output(wait=True)
+            fig = fig_tuning(res, model, title=f"RMSE {rmse_deg(res):.3f}°, median step "
+                                               f"{s['time_ms']['median']:.2f} ms")
+            display(fig)
+            plt.close(fig)
+
+    sliders = list(controls.values())
+    ui = w.VBox([w.HBox([w.VBox(sliders[:3]), w.VBox(sliders[3:])]), out])
+    w.interactive_output(redraw, controls)      # draws once now, then on every change
+    return ui
