@@ -20,19 +20,24 @@ def ipopt(model):
     return NMPC(model)
 
 
-@pytest.mark.parametrize("psi_ref_deg", [-70.0, -88.0])
-def test_rti_iterated_to_convergence_equals_ipopt(model, ipopt, psi_ref_deg):
+@pytest.mark.parametrize("psi_ref_deg, input_weight", [(-70.0, "absolute"), (-88.0, "absolute"),
+                                                      (-70.0, "increment")])
+def test_rti_iterated_to_convergence_equals_ipopt(model, ipopt, psi_ref_deg, input_weight):
+    """On either cost: R on the inputs (the paper's NMPC), or on their increments (SLMPC's)."""
     x0, u0 = model.initial_state()
     x0 = x0 + np.array([0.02, 0.1, 0.0, 0.0, 0.0, 0.5, -0.3])
     r = np.tile([np.deg2rad(psi_ref_deg), 0.0], (N, 1))
     ipopt.reset()
-    rti = RTI(model)
+    if input_weight == "increment":
+        ipopt = NMPC(model, input_weight="increment", Q=(100.0, 0.1), R=(1e-3, 1e-3, 1e-1))
+    same = dict(input_weight=ipopt.settings.input_weight, Q=ipopt.settings.Q, R=ipopt.settings.R)
+    rti = RTI(model, **same)
     u_ip, u_rti = ipopt.control(x0, u0, r), rti.solve_to_convergence(x0, u0, r)
     assert ipopt.diagnostics.status == rti.diagnostics.status == "optimal" and 1 < rti.diagnostics.sqp_iterations < 100
     scale = np.abs(u_ip).max()
     assert np.abs(u_rti - u_ip).max() < 1e-5 * scale and np.abs(rti.plan - ipopt.plan).max() < 1e-4 * scale
     assert rti.diagnostics.objective == pytest.approx(ipopt.diagnostics.objective, rel=1e-7)
-    one = RTI(model)                   # a single step from the held input is not converged (teeth)
+    one = RTI(model, **same)           # a single step from the held input is not converged (teeth)
     one.control(x0, u0, r)
     assert np.abs(one.plan - ipopt.plan).max() > 1e-3 * scale
 

@@ -36,16 +36,21 @@ def phi(model, c, w=0.0):
     return lambda x, u: rk4_step(lambda a, b: model.f(a, b) + w, x, u, c.Ts, c.settings.integrator_substeps)
 
 
-def test_the_qp_is_the_shared_layout_and_half_the_change_of_the_cost(model, moved):
+@pytest.mark.parametrize("input_weight", ["absolute", "increment"])
+def test_the_qp_is_the_shared_layout_and_half_the_change_of_the_cost(model, moved, input_weight):
     c, x, r = moved
+    if input_weight == "increment":          # the same trajectory, R on the increments (SLMPC's cost)
+        other = RTI(model, input_weight="increment")
+        other._X, other._U, other._u_prev = c._X.copy(), c._U.copy(), np.array([0.3, -0.2, 0.1])
+        c = other
     X, U = c.trajectory
     A, B, d = c.linearize()
     assert np.abs(d).max() > 1e-8                       # a trajectory with shooting gaps
     qp, Gam, xi = c.condense(A, B, d, x, r)
     dev = trajectory_prediction(A, B, d, x - X[0])
     lay = QPLayout(N, PAPER_RTI.Q, PAPER_RTI.R, model.state_constraints, model.u_lower, model.u_upper,
-                   variables="absolute", input_weight="absolute")
-    ref = lay.condense(StatePrediction(x_free=X + dev.x_free, Gamma=dev.Gamma), U, r, model.C, model.D)
+                   variables="absolute", input_weight=input_weight)
+    ref = lay.condense(StatePrediction(x_free=X + dev.x_free, Gamma=dev.Gamma), U, r, model.C, model.D, c._u_prev)
     for name in ("H", "f", "A", "lower", "upper"):
         np.testing.assert_array_equal(getattr(qp, name), getattr(ref, name), err_msg=name)
     du = np.random.default_rng(5).uniform(-0.3, 0.3, size=(N, 3))

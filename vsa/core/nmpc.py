@@ -119,7 +119,8 @@ class NMPC(Shooting):
         """
         N, nx, nu, ny, nc = self.horizon, self.n_x, self.n_u, self.n_y, self.rows.n_c
         s, V = self.settings, self.rows.V
-        x0, rr = ca.SX.sym("x0", nx), ca.SX.sym("r", N * ny)
+        x0, rr, up = ca.SX.sym("x0", nx), ca.SX.sym("r", N * ny), ca.SX.sym("u_prev", nu)
+        increments = s.input_weight == "increment"      # R on u^i - u^{i-1}, u^{-1} = u_prev
         wd = ca.SX.sym("wd", nx) if disturbance else ca.DM.zeros(nx)
         C, D, Q, R = ca.DM(self.C), ca.DM(self.D), ca.DM(self.Q), ca.DM(self.R)
         Vs, cs = ca.DM(self.layout.Vs), ca.DM(self._cs)
@@ -128,11 +129,13 @@ class NMPC(Shooting):
         bound_rows, gen_rows = np.flatnonzero(unit), np.flatnonzero(~unit)
         slack, weight = ca.SX.sym("s", nc), ca.SX.sym("w")
         w, g, lbw, ubw, lbg, ubg = [], [], [], [], [], []
-        J, xi = 0, x0
+        J, xi, u_before = 0, x0, up
         for i in range(N):
             ui, xn = ca.SX.sym(f"u{i}", nu), ca.SX.sym(f"x{i + 1}", nx)
             e = ca.mtimes(C, xi) + ca.mtimes(D, ui) - rr[i * ny:(i + 1) * ny]
-            J = J + ca.dot(e, Q * e) + ca.dot(ui, R * ui)
+            du = ui - u_before if increments else ui
+            J = J + ca.dot(e, Q * e) + ca.dot(du, R * du)
+            u_before = ui
             w += [ui, xn]
             lbw.append(self.u_lower)
             ubw.append(self.u_upper)
@@ -156,7 +159,7 @@ class NMPC(Shooting):
             lbw.append(xlo)
             ubw.append(xhi)
             xi = xn
-        p = [x0, rr, wd] if disturbance else [x0, rr]
+        p = [x0, rr] + ([wd] if disturbance else []) + ([up] if increments else [])
         if soft:
             w.append(slack)
             lbw.append(np.zeros(nc))
@@ -214,7 +217,8 @@ class NMPC(Shooting):
                                 self._build_nlp(soft=True, disturbance=True))
         nlp, soft = self._nlps[with_w]
         t0 = time.perf_counter()
-        p = np.concatenate([x, self._tracked(r).reshape(-1)] + ([self._w] if with_w else []))
+        p = np.concatenate([x, self._tracked(r).reshape(-1)] + ([self._w] if with_w else [])
+                           + ([self._u_prev] if self.settings.input_weight == "increment" else []))
         warm = self.settings.warm_start and self._lam_g is not None
         lam = ((shift_sequence(self._lam_x.reshape(N, nlp["stage"])).reshape(-1),
                 shift_sequence(self._lam_g.reshape(N, nlp["gstage"])).reshape(-1)) if warm else (None, None))

@@ -354,9 +354,10 @@ class QPLayout:
     (``variables="increment"``, ``T = Δ``, ``U0 = u^{k-1}``; SLMPC, eq. 18) or the input steps
     (``"absolute"``, ``T = I``, ``U0`` the stored inputs; the RTI). :meth:`condense` builds
 
-    * the cost ``½ sum_i (y^{k+i} - r^{k+i})' Q (...)`` plus ``½ z' R z`` (``input_weight=
-      "increment"``, R on the increments: the text's intent) or ``½ U' R U`` (``"absolute"``: the
-      printed eq. (19), and the NMPC's cost);
+    * the cost ``½ sum_i (y^{k+i} - r^{k+i})' Q (...)`` plus ``½ sum_i δu^{k+i}' R δu^{k+i}``
+      (``input_weight="increment"``, R on the increments ``δu^{k+i} = u^{k+i} - u^{k+i-1}``: the
+      text's intent; with the input steps as variables it needs ``u^{k-1}``) or ``½ U' R U``
+      (``"absolute"``: the printed eq. (19), and the NMPC's cost);
     * the input rows ``u_lower <= U0 + T z <= u_upper`` and the state rows ``lower <= V x^{k+i} + c
       <= upper``, ``i = 1 ... n_p``, each divided by its range;
     * :attr:`groups`, one per constrained quantity over the horizon, for :func:`soften`.
@@ -425,11 +426,15 @@ class QPLayout:
         self._diag = np.diag_indices(n_z)
         self._r_z = np.tile(np.asarray(R, float), self.samples.size)
         self._TRT = self.T.T @ (self.r[:, None] * self.T) if input_weight == "absolute" else None
+        if variables == "absolute" and input_weight == "increment":     # D U: the increments of U
+            Dm = np.eye(n_p * n_u) - np.eye(n_p * n_u, k=-n_u)
+            self._DRD = Dm.T @ (self.r[:, None] * Dm)
 
     def condense(self, pred: StatePrediction, U0: np.ndarray, r: np.ndarray, C: np.ndarray,
-                 D: np.ndarray) -> DenseQP:
+                 D: np.ndarray, u_prev: np.ndarray | None = None) -> DenseQP:
         """The QP in ``z`` for ``pred`` (``x^{k+i} = x_free[i] + Gamma[i] z``), the inputs ``U0`` (n_p, n_u)
-        at ``z = 0``, the output reference ``r`` (n_p, n_y) and the output map ``C``, ``D``."""
+        at ``z = 0``, the output reference ``r`` (n_p, n_y) and the output map ``C``, ``D``; ``u_prev``
+        (n_u,), the input of the previous sample, for R on the increments of the input steps."""
         n_p, n_u = self.n_p, self.n_u
         n_z = self.T.shape[1]
         x_free = pred.x_free
@@ -440,8 +445,13 @@ class QPLayout:
         qY = Y * self.q[:, None]
         G = Y.T @ qY
         W = qY.T @ e0
-        if self.input_weight == "increment":
+        if self.variables == "increment" and self.input_weight == "increment":
             G[self._diag] += self._r_z
+        elif self.input_weight == "increment":     # input steps, R on U's increments: D'RD, D'R(D U0 - [u_prev; 0])
+            v = self.r * (U0 - np.vstack([u_prev, U0[:-1]])).reshape(-1)
+            G += self._DRD
+            W[:-n_u] += v[:-n_u] - v[n_u:]
+            W[-n_u:] += v[-n_u:]
         else:
             G += self._TRT
             W += self.T.T @ (self.r * U0.reshape(-1))

@@ -69,8 +69,11 @@ class RTI(Shooting):
         self._U[:-1] = self._U[1:]
 
     # --- the two phases of ACADO's RTI ------------------------------------------------
-    def prepare(self, r: np.ndarray) -> None:
+    def prepare(self, r: np.ndarray, u_prev: np.ndarray | None = None) -> None:
         """Before the sample: shift, linearize and condense at ``dx^0 = 0``, for the reference ``r`` (horizon, n_y).
+
+        ``u_prev``: ``u^{k-1}``, the input applied over the previous sample (for R on the increments);
+        default the first input of the stored plan, the one the last :meth:`feedback` returned.
 
         The QP is affine in ``dx^0 = x - xbar^0`` through the free response ``Psi_i dx^0``
         (``Psi_i = A_{i-1} ... A_0``); its sensitivities are kept so that :meth:`feedback` only
@@ -80,6 +83,8 @@ class RTI(Shooting):
             raise RuntimeError("prepare: the first sample has no trajectory yet; call control() once")
         t0 = time.perf_counter()
         r = array(r, (self.horizon, self.n_y), "r")
+        self._u_prev = (np.clip(self._U[0], self.u_lower, self.u_upper) if u_prev is None
+                        else array(u_prev, (self.n_u,), "u_prev"))
         self._shift()
         t1 = time.perf_counter()
         A, B, d, Psi = self.stage_models()
@@ -147,7 +152,7 @@ class RTI(Shooting):
         """
         if iterations == 1 and self._X is not None:
             if self._prepared is None or not np.array_equal(self._prepared["r"], r):
-                self.prepare(r)
+                self.prepare(r, u_prev)
             if self._prepared is not None:
                 u = self.feedback(x)
                 return u if np.all(np.isfinite(u)) else np.clip(u_prev, self.u_lower, self.u_upper)

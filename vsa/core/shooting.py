@@ -23,7 +23,7 @@ import casadi as ca
 import numpy as np
 
 from .casadi_model import discrete_dynamics, to_casadi
-from .checks import flag, integer, positive, weights
+from .checks import choice, flag, integer, positive, weights
 from .controller import Diagnostics, control_arguments, settings_with
 from .prediction import StatePrediction, trajectory_prediction
 from .qp import DenseQP, QPLayout, row_scale
@@ -34,7 +34,9 @@ class ShootingSettings:
     """Options of both NMPCs; the defaults are the paper's NMPC tuning (Sec. III-C).
 
     ``Ts`` (s) and ``horizon`` as SLMPC's; ``Q`` (20, 0.01) on (psi1, dpsi1) and ``R`` (1e-3, 1e-3,
-    1e-4) on the absolute inputs (A), the paper's ``Q_NMPC``, ``R_NMPC``; ``integrator_substeps`` RK4
+    1e-4) on the absolute inputs (A), the paper's ``Q_NMPC``, ``R_NMPC``; ``input_weight``, what R weighs:
+    ``"absolute"`` (the inputs, the paper's NMPC cost) or ``"increment"`` (their increments ``u^{k+i} -
+    u^{k+i-1}``, SLMPC's cost, for comparing the methods on one cost); ``integrator_substeps`` RK4
     steps per sample in ``Phi``; ``soft_weight`` of the relaxation (None: the rule of
     :func:`vsa.core.qp.relaxation_weights`); ``warm_start``; ``tol``, the largest input step (A)
     at which the RTI's :meth:`~vsa.core.rti.RTI.solve_to_convergence` stops (IPOPT's ``tol``).
@@ -44,6 +46,7 @@ class ShootingSettings:
     horizon: int = 20
     Q: tuple = (20.0, 0.01)
     R: tuple = (1e-3, 1e-3, 1e-4)
+    input_weight: str = "absolute"
     integrator_substeps: int = 2
     soft_weight: float | None = None
     warm_start: bool = True
@@ -55,6 +58,7 @@ class ShootingSettings:
         set_(self, "horizon", integer(self.horizon, "horizon", 2))
         set_(self, "Q", weights(self.Q, np.size(self.Q), "Q", strict=False))
         set_(self, "R", weights(self.R, np.size(self.R), "R", strict=True))
+        choice(self.input_weight, ("absolute", "increment"), "input_weight")
         set_(self, "integrator_substeps", integer(self.integrator_substeps, "integrator_substeps"))
         if self.soft_weight is not None:
             set_(self, "soft_weight", positive(self.soft_weight, "soft_weight"))
@@ -78,7 +82,7 @@ class Shooting:
         self.rows = rows = model.state_constraints
         self.Q, self.R = np.array(weights(s.Q, self.n_y, "Q", False)), np.array(weights(s.R, self.n_u, "R", True))
         self.layout = QPLayout(s.horizon, self.Q, self.R, rows, self.u_lower, self.u_upper,
-                               variables="absolute", input_weight="absolute")
+                               variables="absolute", input_weight=s.input_weight)
         self._row_scale = row_scale(rows.lower, rows.upper)
         self.Phi = discrete_dynamics(to_casadi(model), s.Ts, s.integrator_substeps)
         self._lin_eval = None
@@ -88,6 +92,7 @@ class Shooting:
         """Forget the trajectory, the disturbance estimates and the diagnostics."""
         self._X: np.ndarray | None = None      # shooting states x^k ... x^{k+n_p}
         self._U: np.ndarray | None = None      # inputs u^k ... u^{k+n_p-1}
+        self._u_prev: np.ndarray | None = None  # u^{k-1}, for R on the increments
         self.disturbance: np.ndarray | None = None
         self.output_disturbance: np.ndarray | None = None
         self.diagnostics = Diagnostics()
@@ -123,7 +128,8 @@ class Shooting:
     def cost(self, X: np.ndarray, U: np.ndarray, r: np.ndarray) -> float:
         """The NMPC cost ``J`` of a trajectory (no factor ½; the QP's objective is ½ its change)."""
         e = X[:-1] @ self.C.T + U @ self.D.T - self._tracked(r)
-        return float((e * e * self.Q).sum() + (U * U * self.R).sum())
+        dU = U if self.settings.input_weight == "absolute" else U - np.vstack([self._u_prev, U[:-1]])
+        return float((e * e * self.Q).sum() + (dU * dU * self.R).sum())
 
     def _x_violation(self, x: np.ndarray) -> float:
         return float(np.max(self.rows.violation(x) * self._row_scale, initial=0.0))
@@ -192,7 +198,8 @@ class Shooting:
         """
         dev = trajectory_prediction(A, B, d, x - self._X[0])
         pred = StatePrediction(x_free=self._X + dev.x_free, Gamma=dev.Gamma)
-        return self.layout.condense(pred, self._U, self._tracked(r), self.C, self.D), dev.Gamma, dev.x_free
+        qp = self.layout.condense(pred, self._U, self._tracked(r), self.C, self.D, self._u_prev)
+        return qp, dev.Gamma, dev.x_free
 
     # --- one call ---------------------------------------------------------------------
     def control(self, x: np.ndarray, u_prev: np.ndarray, r: np.ndarray, iterations: int = 1) -> np.ndarray:
@@ -203,6 +210,7 @@ class Shooting:
         """
         t0 = time.perf_counter()
         x, u_prev, r = control_arguments(self.model, self.horizon, x, u_prev, r)
+        self._u_prev = u_prev
         if self._X is None:
             self._initial_guess(x, u_prev)
         else:
